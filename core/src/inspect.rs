@@ -1,0 +1,350 @@
+//! Format detection and summaries: what `uapa inspect` prints.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::io::labels::{self, LabelFiles};
+use crate::io::{d4rl, h5, robomimic, ReadError, ReadResult};
+use crate::prefs::{GroupKind, IndexSpace, PreferenceSet, PREFSET_FORMAT};
+use crate::store::{EpisodeEnd, Spread, TrajectoryStore};
+
+/// What a path holds.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Detected {
+    /// A D4RL-layout HDF5 file.
+    D4rl,
+    /// A robomimic / robosuite HDF5 file.
+    Robomimic,
+    /// A set of label pickles.
+    Labels(LabelFiles),
+    /// A uapa preference-set JSON file.
+    PrefSet,
+}
+
+/// Works out the format of `path` from its contents (HDF5 keys, JSON tag) or, for label
+/// pickles, from the file names around it.
+pub fn detect(path: &Path) -> ReadResult<Detected> {
+    if !path.exists() {
+        return Err(ReadError::Open {
+            path: path.to_path_buf(),
+            reason: "no such file or folder".into(),
+            hint: "check the path".into(),
+        });
+    }
+    if path.is_file() {
+        if std::fs::metadata(path).map(|m| m.len()).unwrap_or(0) == 0 {
+            return Err(ReadError::Empty {
+                path: path.to_path_buf(),
+            });
+        }
+        if h5::looks_like_hdf5(path) {
+            let f = h5::open(path)?;
+            if f.link_exists("data") {
+                return Ok(Detected::Robomimic);
+            }
+            if f.link_exists("actions") || f.link_exists("observations") {
+                return Ok(Detected::D4rl);
+            }
+            return Err(ReadError::Unrecognised {
+                path: path.to_path_buf(),
+                detail: format!(
+                    "an HDF5 file, but neither D4RL (observations, actions, …) nor robomimic (data/demo_N); its top-level keys are: {}",
+                    f.member_names().unwrap_or_default().join(", ")
+                ),
+            });
+        }
+        if is_prefset(path) {
+            return Ok(Detected::PrefSet);
+        }
+    }
+    if let Some(l) = labels::detect(path)? {
+        return Ok(Detected::Labels(l));
+    }
+    Err(ReadError::Unrecognised {
+        path: path.to_path_buf(),
+        detail: "not a format uapa reads: expected a D4RL or robomimic .hdf5 file, a uapa preference set (.json), or Uni-RLHF / Preference-Transformer label files".into(),
+    })
+}
+
+fn is_prefset(path: &Path) -> bool {
+    use std::io::Read;
+    let mut head = vec![0u8; 4096];
+    let n = std::fs::File::open(path)
+        .and_then(|mut f| f.read(&mut head))
+        .unwrap_or(0);
+    let head = String::from_utf8_lossy(&head[..n]);
+    head.trim_start().starts_with('{') && head.contains(PREFSET_FORMAT)
+}
+
+/// Counts of how episodes ended.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct EndCounts {
+    /// Terminated episodes.
+    pub terminal: usize,
+    /// Time-limited episodes.
+    pub timeout: usize,
+    /// Episodes cut by the end of the data.
+    pub partial: usize,
+}
+
+/// Summary of a trajectory dataset.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DatasetSummary {
+    /// `d4rl`, `robomimic-dataset`, `robomimic-rollout` or `robosuite-raw`.
+    pub format: String,
+    /// The file.
+    pub path: PathBuf,
+    /// SHA-256 of the file.
+    pub sha256: Option<String>,
+    /// Environment name, when the file says.
+    pub env: Option<String>,
+    /// Number of transitions (rows).
+    pub transitions: usize,
+    /// Number of episodes / demos.
+    pub episodes: usize,
+    /// Observation width (0 when the file has no observations).
+    pub obs_dim: usize,
+    /// Action width.
+    pub act_dim: usize,
+    /// Simulator-state width, when states are stored.
+    pub state_dim: Option<usize>,
+    /// Episode lengths.
+    pub episode_len: Option<Spread>,
+    /// Episode returns, when rewards exist.
+    pub returns: Option<Spread>,
+    /// How episodes ended.
+    pub ends: EndCounts,
+    /// True when the last episode is cut off (no terminal or time-out flag).
+    pub trailing_partial: bool,
+    /// Rows of D4RL's `qlearning_dataset` index space (D4RL files only).
+    pub qlearning_rows: Option<usize>,
+    /// Observation keys and widths (robomimic).
+    pub obs_keys: Vec<(String, usize)>,
+    /// Filter keys and their demo counts (robomimic datasets).
+    pub masks: BTreeMap<String, usize>,
+    /// Metadata from the file.
+    pub metadata: BTreeMap<String, String>,
+}
+
+/// Per-group label counts.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GroupSummary {
+    /// Group name.
+    pub name: String,
+    /// Human / scripted / simulated.
+    pub kind: GroupKind,
+    /// Votes for the first segment.
+    pub first: u64,
+    /// Votes for the second segment.
+    pub second: u64,
+    /// Tie votes.
+    pub tie: u64,
+    /// All votes.
+    pub total: u64,
+}
+
+/// Summary of a preference set or label files.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PrefSummary {
+    /// `uni-rlhf-crowd`, `uni-rlhf-scripted`, `pt-human` or `uapa.prefset`.
+    pub format: String,
+    /// The path inspected.
+    pub path: PathBuf,
+    /// Environment name.
+    pub env: Option<String>,
+    /// Index space of segment starts.
+    pub index_space: IndexSpace,
+    /// Distinct segment lengths.
+    pub segment_lengths: Vec<u32>,
+    /// Distinct pairs.
+    pub pairs: usize,
+    /// Distinct segments.
+    pub segments: usize,
+    /// Rounds with votes.
+    pub rounds: Vec<u16>,
+    /// Per-group counts.
+    pub groups: Vec<GroupSummary>,
+    /// Largest segment end (start + len), to compare with a dataset's size.
+    pub max_end: u64,
+    /// Metadata of the set.
+    pub metadata: BTreeMap<String, String>,
+}
+
+/// What `uapa inspect` reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Summary {
+    /// A trajectory dataset.
+    Dataset(DatasetSummary),
+    /// Preference labels.
+    Preferences(PrefSummary),
+}
+
+/// Summarises a trajectory store.
+pub fn summarise_store(
+    store: &TrajectoryStore,
+    format: &str,
+    env: Option<String>,
+    masks: BTreeMap<String, usize>,
+) -> DatasetSummary {
+    let mut ends = EndCounts::default();
+    for e in &store.episodes {
+        match e.end {
+            EpisodeEnd::Terminal => ends.terminal += 1,
+            EpisodeEnd::Timeout => ends.timeout += 1,
+            EpisodeEnd::Partial => ends.partial += 1,
+        }
+    }
+    let prov = store.provenance.as_ref();
+    DatasetSummary {
+        format: format.to_string(),
+        path: prov.map(|p| p.path.clone()).unwrap_or_default(),
+        sha256: prov.and_then(|p| p.sha256.clone()),
+        env,
+        transitions: store.len(),
+        episodes: store.episodes.len(),
+        obs_dim: store.obs_dim(),
+        act_dim: store.act_dim(),
+        state_dim: store.states.as_ref().map(|s| s.cols),
+        episode_len: Spread::of(store.episodes.iter().map(|e| e.len as f64)),
+        returns: Spread::of(store.episodes.iter().filter_map(|e| e.ret)),
+        ends,
+        trailing_partial: store
+            .episodes
+            .last()
+            .is_some_and(|e| e.end == EpisodeEnd::Partial),
+        qlearning_rows: (format == "d4rl").then(|| store.qlearning_rows().len()),
+        obs_keys: store.obs_keys.clone(),
+        masks,
+        metadata: store.metadata.clone(),
+    }
+}
+
+/// Summarises a preference set.
+pub fn summarise_prefs(set: &PreferenceSet, format: &str, path: &Path) -> PrefSummary {
+    let groups = set
+        .groups
+        .iter()
+        .enumerate()
+        .map(|(i, g)| {
+            let t = set.tally(Some(i as u16));
+            GroupSummary {
+                name: g.name.clone(),
+                kind: g.kind,
+                first: t.first,
+                second: t.second,
+                tie: t.tie,
+                total: t.total(),
+            }
+        })
+        .collect();
+    PrefSummary {
+        format: format.to_string(),
+        path: path.to_path_buf(),
+        env: set.env.clone(),
+        index_space: set.index_space,
+        segment_lengths: set.segment_lengths(),
+        pairs: set.pairs.len(),
+        segments: set.segments.len(),
+        rounds: set.rounds(),
+        groups,
+        max_end: set
+            .segments
+            .iter()
+            .map(|s| s.start + s.len as u64)
+            .max()
+            .unwrap_or(0),
+        metadata: set.metadata.clone(),
+    }
+}
+
+/// A dataset as loaded for inspection or export.
+pub enum Loaded {
+    /// Trajectories with their format name, env and mask sizes.
+    Store {
+        /// The data.
+        store: Box<TrajectoryStore>,
+        /// Format name.
+        format: String,
+        /// Environment name.
+        env: Option<String>,
+        /// Filter keys and their demo counts.
+        masks: BTreeMap<String, usize>,
+    },
+    /// Preference labels and the format name.
+    Prefs {
+        /// The set.
+        set: Box<PreferenceSet>,
+        /// Format name.
+        format: String,
+    },
+}
+
+/// Loads whatever `path` holds.
+pub fn load(path: &Path) -> ReadResult<Loaded> {
+    Ok(match detect(path)? {
+        Detected::D4rl => {
+            let store = d4rl::read(path, &d4rl::ReadOptions::default())?;
+            let env = store
+                .metadata
+                .get("metadata/name")
+                .cloned()
+                .or_else(|| env_from_filename(path));
+            Loaded::Store {
+                store: Box::new(store),
+                format: "d4rl".into(),
+                env,
+                masks: BTreeMap::new(),
+            }
+        }
+        Detected::Robomimic => {
+            let d = robomimic::read(path, &robomimic::ReadOptions::default())?;
+            Loaded::Store {
+                format: d.variant.as_str().into(),
+                env: d.env_name.clone(),
+                masks: d.masks.iter().map(|(k, v)| (k.clone(), v.len())).collect(),
+                store: Box::new(d.store),
+            }
+        }
+        Detected::Labels(files) => {
+            let set = labels::import(&files, &labels::ImportOptions::default())?;
+            Loaded::Prefs {
+                set: Box::new(set),
+                format: files.format.name().into(),
+            }
+        }
+        Detected::PrefSet => Loaded::Prefs {
+            set: Box::new(PreferenceSet::load(path)?),
+            format: PREFSET_FORMAT.into(),
+        },
+    })
+}
+
+fn env_from_filename(path: &Path) -> Option<String> {
+    path.file_stem().map(|s| s.to_string_lossy().into_owned())
+}
+
+/// Loads `path` and summarises it.
+pub fn inspect(path: &Path) -> ReadResult<Summary> {
+    Ok(match load(path)? {
+        Loaded::Store {
+            store,
+            format,
+            env,
+            masks,
+        } => Summary::Dataset(summarise_store(&store, &format, env, masks)),
+        Loaded::Prefs { set, format } => Summary::Preferences(summarise_prefs(&set, &format, path)),
+    })
+}
+
+/// Checks that every segment of `set` lies inside `store` in the set's index space;
+/// `labels_path` names the label file in the error.
+pub fn check_against(set: &PreferenceSet, store: &TrajectoryStore, labels_path: &Path) -> ReadResult<()> {
+    let rows = match set.index_space {
+        IndexSpace::D4rlQlearning => store.qlearning_rows().len(),
+        IndexSpace::Raw => store.len(),
+    };
+    set.check_range(rows as u64, labels_path)
+}

@@ -1,0 +1,386 @@
+//! Shared HDF5 reading helpers: open with clear errors, read numeric datasets of any
+//! accepted dtype, flags stored as bool / integers / floats, and string or number attributes.
+
+use std::path::Path;
+
+use hdf5::types::{FixedAscii, FloatSize, TypeDescriptor, VarLenAscii, VarLenUnicode};
+use hdf5::{Dataset, File, Group, Location};
+
+use super::error::{ReadError, ReadResult};
+use crate::store::Matrix;
+
+/// HDF5's format signature; the superblock sits at offset 0, 512, 1024, 2048…
+const SIGNATURE: &[u8; 8] = b"\x89HDF\r\n\x1a\n";
+
+/// True when `path` starts with an HDF5 superblock at one of the usual offsets.
+pub fn looks_like_hdf5(path: &Path) -> bool {
+    use std::io::{Read, Seek, SeekFrom};
+    let Ok(mut f) = std::fs::File::open(path) else {
+        return false;
+    };
+    for off in [0u64, 512, 1024, 2048] {
+        let mut b = [0u8; 8];
+        if f.seek(SeekFrom::Start(off)).is_ok() && f.read_exact(&mut b).is_ok() && &b == SIGNATURE
+        {
+            return true;
+        }
+    }
+    false
+}
+
+/// Opens an HDF5 file read-only, turning the common failures into named errors.
+pub fn open(path: &Path) -> ReadResult<File> {
+    let meta = std::fs::metadata(path).map_err(|e| ReadError::Open {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+        hint: "check the path".into(),
+    })?;
+    if meta.len() == 0 {
+        return Err(ReadError::Empty {
+            path: path.to_path_buf(),
+        });
+    }
+    if !looks_like_hdf5(path) {
+        return Err(ReadError::Open {
+            path: path.to_path_buf(),
+            reason: "not an HDF5 file (no HDF5 signature)".into(),
+            hint: "D4RL and robomimic datasets are .hdf5 files; check that this is one and that it was not saved as an HTML error page".into(),
+        });
+    }
+    hdf5::File::open(path).map_err(|e| ReadError::Open {
+        path: path.to_path_buf(),
+        reason: format!("the HDF5 library refused it ({e})"),
+        hint: "the file is probably truncated or corrupt: compare its size with the published one and download it again".into(),
+    })
+}
+
+/// Human-readable dtype name, as h5py would print it.
+pub fn dtype_name(d: &TypeDescriptor) -> String {
+    match d {
+        TypeDescriptor::Integer(s) => format!("int{}", 8 * *s as usize),
+        TypeDescriptor::Unsigned(s) => format!("uint{}", 8 * *s as usize),
+        TypeDescriptor::Float(FloatSize::U4) => "float32".into(),
+        TypeDescriptor::Float(FloatSize::U8) => "float64".into(),
+        TypeDescriptor::Boolean => "bool".into(),
+        TypeDescriptor::VarLenUnicode | TypeDescriptor::VarLenAscii => "str (variable length)".into(),
+        TypeDescriptor::FixedAscii(n) | TypeDescriptor::FixedUnicode(n) => format!("bytes{n}"),
+        other => format!("{other}"),
+    }
+}
+
+/// Opens dataset `key` of `group`, or a [`ReadError::MissingKey`] listing what is there.
+pub fn dataset(path: &Path, group: &Group, key: &str, hint: &str) -> ReadResult<Dataset> {
+    if !group.link_exists(key) {
+        let found = group.member_names().ok().map(|m| m.join(", "));
+        return Err(ReadError::MissingKey {
+            path: path.to_path_buf(),
+            key: full_key(group, key),
+            found,
+            hint: hint.to_string(),
+        });
+    }
+    group
+        .dataset(key)
+        .map_err(|e| ReadError::hdf5(path, &full_key(group, key), e))
+}
+
+/// `group.name()/key` without a doubled slash.
+pub fn full_key(group: &Group, key: &str) -> String {
+    let g = group.name();
+    if g == "/" || g.is_empty() {
+        key.to_string()
+    } else {
+        format!("{}/{key}", g.trim_start_matches('/'))
+    }
+}
+
+fn descriptor(path: &Path, ds: &Dataset) -> ReadResult<TypeDescriptor> {
+    ds.dtype()
+        .and_then(|t| t.to_descriptor())
+        .map_err(|e| ReadError::hdf5(path, &ds.name(), e))
+}
+
+fn key_of(ds: &Dataset) -> String {
+    ds.name().trim_start_matches('/').to_string()
+}
+
+fn shape_str(s: &[usize]) -> String {
+    let inner: Vec<String> = s.iter().map(|d| d.to_string()).collect();
+    if inner.len() == 1 {
+        format!("({},)", inner[0])
+    } else {
+        format!("({})", inner.join(", "))
+    }
+}
+
+/// Reads a float dataset (f32 or f64) as `f64` values with its shape.
+pub fn read_floats(path: &Path, ds: &Dataset) -> ReadResult<(Vec<usize>, Vec<f64>)> {
+    let d = descriptor(path, ds)?;
+    let shape = ds.shape();
+    let err = |e| ReadError::hdf5(path, &key_of(ds), e);
+    let v = match d {
+        TypeDescriptor::Float(FloatSize::U4) => ds
+            .read_raw::<f32>()
+            .map_err(err)?
+            .into_iter()
+            .map(f64::from)
+            .collect(),
+        TypeDescriptor::Float(FloatSize::U8) => ds.read_raw::<f64>().map_err(err)?,
+        other => {
+            return Err(ReadError::Dtype {
+                path: path.to_path_buf(),
+                key: key_of(ds),
+                expected: "float32 or float64".into(),
+                found: dtype_name(&other),
+            })
+        }
+    };
+    Ok((shape, v))
+}
+
+/// Reads a 2-D float dataset as an `f32` matrix with exactly `rows` rows when given.
+pub fn read_matrix_f32(path: &Path, ds: &Dataset, rows: Option<usize>) -> ReadResult<Matrix<f32>> {
+    let m = read_matrix_f64(path, ds, rows)?;
+    Ok(Matrix {
+        rows: m.rows,
+        cols: m.cols,
+        data: m.data.into_iter().map(|x| x as f32).collect(),
+    })
+}
+
+/// Reads a 2-D float dataset as an `f64` matrix with exactly `rows` rows when given.
+/// A 1-D dataset is read as one column.
+pub fn read_matrix_f64(path: &Path, ds: &Dataset, rows: Option<usize>) -> ReadResult<Matrix<f64>> {
+    let shape = ds.shape();
+    let (r, c) = match shape.as_slice() {
+        [r, c] => (*r, *c),
+        [r] => (*r, 1),
+        _ => {
+            return Err(ReadError::Shape {
+                path: path.to_path_buf(),
+                key: key_of(ds),
+                expected: expect_rows(rows, "dim"),
+                found: shape_str(&shape),
+            })
+        }
+    };
+    check_rows(path, ds, rows, r, &shape, "dim")?;
+    let (_, v) = read_floats(path, ds)?;
+    Ok(Matrix {
+        rows: r,
+        cols: c,
+        data: v,
+    })
+}
+
+fn expect_rows(rows: Option<usize>, second: &str) -> String {
+    match rows {
+        Some(n) => format!("(N, {second}) with N = {n}"),
+        None => format!("(N, {second})"),
+    }
+}
+
+fn check_rows(
+    path: &Path,
+    ds: &Dataset,
+    rows: Option<usize>,
+    r: usize,
+    shape: &[usize],
+    second: &str,
+) -> ReadResult<()> {
+    match rows {
+        Some(n) if n != r => Err(ReadError::Shape {
+            path: path.to_path_buf(),
+            key: key_of(ds),
+            expected: expect_rows(rows, second),
+            found: shape_str(shape),
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// Reads a per-row float column stored as `(N,)` or `(N, 1)`.
+pub fn read_column_f32(path: &Path, ds: &Dataset, rows: Option<usize>) -> ReadResult<Vec<f32>> {
+    let shape = ds.shape();
+    let r = column_rows(path, ds, &shape, rows)?;
+    let (_, v) = read_floats(path, ds)?;
+    debug_assert_eq!(v.len(), r);
+    Ok(v.into_iter().map(|x| x as f32).collect())
+}
+
+fn column_rows(path: &Path, ds: &Dataset, shape: &[usize], rows: Option<usize>) -> ReadResult<usize> {
+    let r = match shape {
+        [r] | [r, 1] => *r,
+        _ => {
+            return Err(ReadError::Shape {
+                path: path.to_path_buf(),
+                key: key_of(ds),
+                expected: match rows {
+                    Some(n) => format!("(N,) or (N, 1) with N = {n}"),
+                    None => "(N,) or (N, 1)".into(),
+                },
+                found: shape_str(shape),
+            })
+        }
+    };
+    if let Some(n) = rows {
+        if n != r {
+            return Err(ReadError::Shape {
+                path: path.to_path_buf(),
+                key: key_of(ds),
+                expected: format!("(N,) or (N, 1) with N = {n}"),
+                found: shape_str(shape),
+            });
+        }
+    }
+    Ok(r)
+}
+
+/// Reads a per-row flag column: bool, any integer or float type, values 0 or 1 only.
+pub fn read_flags(path: &Path, ds: &Dataset, rows: Option<usize>) -> ReadResult<Vec<bool>> {
+    let shape = ds.shape();
+    column_rows(path, ds, &shape, rows)?;
+    let d = descriptor(path, ds)?;
+    let err = |e| ReadError::hdf5(path, &key_of(ds), e);
+    let as_f64: Vec<f64> = match d {
+        TypeDescriptor::Boolean => return ds.read_raw::<bool>().map_err(err),
+        TypeDescriptor::Integer(_) => ds
+            .read_raw::<i64>()
+            .map_err(err)?
+            .into_iter()
+            .map(|x| x as f64)
+            .collect(),
+        TypeDescriptor::Unsigned(_) => ds
+            .read_raw::<u64>()
+            .map_err(err)?
+            .into_iter()
+            .map(|x| x as f64)
+            .collect(),
+        TypeDescriptor::Float(_) => read_floats(path, ds)?.1,
+        other => {
+            return Err(ReadError::Dtype {
+                path: path.to_path_buf(),
+                key: key_of(ds),
+                expected: "bool, an integer type or a float type holding 0/1".into(),
+                found: dtype_name(&other),
+            })
+        }
+    };
+    as_f64
+        .iter()
+        .enumerate()
+        .map(|(i, &x)| {
+            if x == 0.0 {
+                Ok(false)
+            } else if x == 1.0 {
+                Ok(true)
+            } else {
+                Err(ReadError::Value {
+                    path: path.to_path_buf(),
+                    key: key_of(ds),
+                    detail: format!("row {i} holds {x}, a flag must be 0 or 1"),
+                    hint: "this column is not a done/terminal flag".into(),
+                })
+            }
+        })
+        .collect()
+}
+
+/// Reads a scalar dataset or attribute as text: strings as they are, numbers formatted.
+pub fn scalar_text(path: &Path, key: &str, c: &hdf5::Container) -> ReadResult<String> {
+    let d = c
+        .dtype()
+        .and_then(|t| t.to_descriptor())
+        .map_err(|e| ReadError::hdf5(path, key, e))?;
+    let err = |e| ReadError::hdf5(path, key, e);
+    if c.ndim() != 0 && c.size() != 1 {
+        return Err(ReadError::Shape {
+            path: path.to_path_buf(),
+            key: key.to_string(),
+            expected: "a scalar".into(),
+            found: shape_str(&c.shape()),
+        });
+    }
+    Ok(match d {
+        TypeDescriptor::VarLenUnicode => c.read_raw::<VarLenUnicode>().map_err(err)?[0].to_string(),
+        TypeDescriptor::VarLenAscii => c.read_raw::<VarLenAscii>().map_err(err)?[0].to_string(),
+        TypeDescriptor::FixedAscii(_) | TypeDescriptor::FixedUnicode(_) => {
+            let raw = c.read_raw::<u8>();
+            match raw {
+                Ok(b) => String::from_utf8_lossy(&b).trim_end_matches('\0').to_string(),
+                Err(_) => fixed_string(c).map_err(err)?,
+            }
+        }
+        TypeDescriptor::Integer(_) => c.read_raw::<i64>().map_err(err)?[0].to_string(),
+        TypeDescriptor::Unsigned(_) => c.read_raw::<u64>().map_err(err)?[0].to_string(),
+        TypeDescriptor::Float(_) => c.read_raw::<f64>().map_err(err)?[0].to_string(),
+        TypeDescriptor::Boolean => c.read_raw::<bool>().map_err(err)?[0].to_string(),
+        other => format!("<{}>", dtype_name(&other)),
+    })
+}
+
+fn fixed_string(c: &hdf5::Container) -> hdf5::Result<String> {
+    let v = c.read_raw::<FixedAscii<1024>>()?;
+    Ok(v[0].as_str().to_string())
+}
+
+/// Reads attribute `name` of `loc` as text, `None` when absent.
+pub fn attr_text(path: &Path, loc: &Location, name: &str) -> ReadResult<Option<String>> {
+    let names = loc
+        .attr_names()
+        .map_err(|e| ReadError::hdf5(path, name, e))?;
+    if !names.iter().any(|n| n == name) {
+        return Ok(None);
+    }
+    let key = format!("{}@{name}", loc.name().trim_start_matches('/'));
+    let a = loc.attr(name).map_err(|e| ReadError::hdf5(path, &key, e))?;
+    scalar_text(path, &key, &a).map(Some)
+}
+
+/// Reads integer attribute `name`, `None` when absent.
+pub fn attr_int(path: &Path, loc: &Location, name: &str) -> ReadResult<Option<i64>> {
+    match attr_text(path, loc, name)? {
+        None => Ok(None),
+        Some(t) => t.parse::<i64>().map(Some).map_err(|_| ReadError::Value {
+            path: path.to_path_buf(),
+            key: format!("{}@{name}", loc.name().trim_start_matches('/')),
+            detail: format!("expected an integer, found {t:?}"),
+            hint: "the attribute is not a count".into(),
+        }),
+    }
+}
+
+/// Reads a 1-D dataset of strings (fixed-length byte strings as h5py writes `dtype="S"`, or
+/// variable-length strings).
+pub fn read_strings(path: &Path, ds: &Dataset) -> ReadResult<Vec<String>> {
+    let d = descriptor(path, ds)?;
+    let err = |e| ReadError::hdf5(path, &key_of(ds), e);
+    Ok(match d {
+        TypeDescriptor::FixedAscii(_) | TypeDescriptor::FixedUnicode(_) => ds
+            .read_raw::<FixedAscii<256>>()
+            .map_err(err)?
+            .iter()
+            .map(|s| s.as_str().trim_end_matches('\0').to_string())
+            .collect(),
+        TypeDescriptor::VarLenUnicode => ds
+            .read_raw::<VarLenUnicode>()
+            .map_err(err)?
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+        TypeDescriptor::VarLenAscii => ds
+            .read_raw::<VarLenAscii>()
+            .map_err(err)?
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+        other => {
+            return Err(ReadError::Dtype {
+                path: path.to_path_buf(),
+                key: key_of(ds),
+                expected: "strings".into(),
+                found: dtype_name(&other),
+            })
+        }
+    })
+}

@@ -1,0 +1,20 @@
+//! # uapa-core
+//!
+//! The domain library of the uapa workbench for uncertainty-aware preference alignment of
+//! diffusion policies (Diff-UAPA). Data flows one way:
+//!
+//! [`io`] (D4RL, label pickles, robomimic) → [`store`] (trajectories) → [`prefs`] (pairs,
+//! votes per group and round) → [`frames`] (polars tables) and [`inspect`] (summaries).
+//!
+//! The crate knows nothing of any user interface; the `uapa` binary is a thin layer over it.
+
+pub mod frames;
+pub mod inspect;
+pub mod io;
+pub mod prefs;
+pub mod sim;
+pub mod store;
+
+pub use io::{ReadError, ReadResult};
+pub use prefs::PreferenceSet;
+pub use store::TrajectoryStore;

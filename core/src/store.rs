@@ -1,0 +1,327 @@
+//! The columnar trajectory store: every reader turns its format into this one model.
+//!
+//! Rows are transitions laid end to end; episodes are contiguous row ranges. Observations
+//! and actions are `f32` (what the policies train on); simulator states, when a format has
+//! them, are kept in `f64` because MuJoCo needs them bit-exact to reset.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+/// A dense row-major matrix.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Matrix<T> {
+    /// Number of rows.
+    pub rows: usize,
+    /// Number of columns.
+    pub cols: usize,
+    /// `rows * cols` values, row-major.
+    pub data: Vec<T>,
+}
+
+impl<T: Copy> Matrix<T> {
+    /// Wraps row-major `data`; `None` when its length is not `rows * cols`.
+    pub fn new(rows: usize, cols: usize, data: Vec<T>) -> Option<Self> {
+        (rows.checked_mul(cols)? == data.len()).then_some(Matrix { rows, cols, data })
+    }
+
+    /// An empty matrix with `cols` columns.
+    pub fn empty(cols: usize) -> Self {
+        Matrix {
+            rows: 0,
+            cols,
+            data: Vec::new(),
+        }
+    }
+
+    /// Row `i` as a slice.
+    pub fn row(&self, i: usize) -> &[T] {
+        &self.data[i * self.cols..(i + 1) * self.cols]
+    }
+
+    /// Rows `start..end` as a new matrix.
+    pub fn slice_rows(&self, start: usize, end: usize) -> Self {
+        Matrix {
+            rows: end - start,
+            cols: self.cols,
+            data: self.data[start * self.cols..end * self.cols].to_vec(),
+        }
+    }
+
+    /// Appends the rows of `other` (same column count required).
+    pub fn extend(&mut self, other: &Matrix<T>) {
+        assert_eq!(self.cols, other.cols, "column counts differ");
+        self.data.extend_from_slice(&other.data);
+        self.rows += other.rows;
+    }
+}
+
+/// How an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EpisodeEnd {
+    /// The environment terminated (e.g. the hopper fell): no bootstrapping past it.
+    Terminal,
+    /// Cut by a time limit.
+    Timeout,
+    /// The data simply stops: a trailing episode with neither flag, or a demo file.
+    Partial,
+}
+
+impl EpisodeEnd {
+    /// The snake_case name used in tables.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            EpisodeEnd::Terminal => "terminal",
+            EpisodeEnd::Timeout => "timeout",
+            EpisodeEnd::Partial => "partial",
+        }
+    }
+}
+
+/// One episode: a contiguous range of rows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Episode {
+    /// First row.
+    pub start: usize,
+    /// Number of rows.
+    pub len: usize,
+    /// Sum of rewards, when the data has rewards.
+    pub ret: Option<f64>,
+    /// How it ended.
+    pub end: EpisodeEnd,
+    /// Name in the source file (e.g. `demo_7`), if it has one.
+    pub name: Option<String>,
+}
+
+/// Where a store came from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Provenance {
+    /// Format name, e.g. `d4rl` or `robomimic`.
+    pub format: String,
+    /// The file read.
+    pub path: PathBuf,
+    /// SHA-256 of the file's bytes, hex.
+    pub sha256: Option<String>,
+}
+
+/// Transitions of many episodes, column by column.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TrajectoryStore {
+    /// Observations, `(rows, obs_dim)`; `obs_dim` is 0 when the source has none.
+    pub observations: Matrix<f32>,
+    /// Next observations `(rows, obs_dim)`, when the source stores them.
+    pub next_observations: Option<Matrix<f32>>,
+    /// Actions, `(rows, act_dim)`.
+    pub actions: Matrix<f32>,
+    /// Per-row reward, when the source has rewards.
+    pub rewards: Option<Vec<f32>>,
+    /// Per-row terminal flag.
+    pub terminals: Vec<bool>,
+    /// Per-row time-limit flag.
+    pub timeouts: Vec<bool>,
+    /// Simulator states `(rows, state_dim)`, when the source stores them.
+    pub states: Option<Matrix<f64>>,
+    /// Episodes in row order, covering every row exactly once.
+    pub episodes: Vec<Episode>,
+    /// Names of the observation columns (e.g. robomimic keys with their widths).
+    pub obs_keys: Vec<(String, usize)>,
+    /// Free-form metadata from the file (env name, version…), sorted by key.
+    pub metadata: BTreeMap<String, String>,
+    /// Where the data came from.
+    pub provenance: Option<Provenance>,
+}
+
+impl TrajectoryStore {
+    /// Number of transitions.
+    pub fn len(&self) -> usize {
+        self.actions.rows
+    }
+
+    /// True when the store holds no transitions.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Observation width.
+    pub fn obs_dim(&self) -> usize {
+        self.observations.cols
+    }
+
+    /// Action width.
+    pub fn act_dim(&self) -> usize {
+        self.actions.cols
+    }
+
+    /// Splits rows into episodes at `terminal || timeout`; a trailing run without either flag
+    /// becomes a [`EpisodeEnd::Partial`] episode. Returns are summed when rewards exist.
+    pub fn episodes_from_flags(
+        terminals: &[bool],
+        timeouts: &[bool],
+        rewards: Option<&[f32]>,
+    ) -> Vec<Episode> {
+        let mut out = Vec::new();
+        let mut start = 0;
+        let n = terminals.len();
+        for i in 0..n {
+            let end = if terminals[i] {
+                Some(EpisodeEnd::Terminal)
+            } else if timeouts[i] {
+                Some(EpisodeEnd::Timeout)
+            } else if i + 1 == n {
+                Some(EpisodeEnd::Partial)
+            } else {
+                None
+            };
+            if let Some(end) = end {
+                out.push(Episode {
+                    start,
+                    len: i + 1 - start,
+                    ret: rewards.map(|r| r[start..=i].iter().map(|&x| x as f64).sum()),
+                    end,
+                    name: None,
+                });
+                start = i + 1;
+            }
+        }
+        out
+    }
+
+    /// Episode index and offset of raw row `row` (binary search over episode starts).
+    pub fn locate(&self, row: usize) -> Option<(usize, usize)> {
+        if row >= self.len() {
+            return None;
+        }
+        let e = self.episodes.partition_point(|e| e.start <= row) - 1;
+        Some((e, row - self.episodes[e].start))
+    }
+
+    /// Raw rows of D4RL's `qlearning_dataset` index space, in order: every row but the last,
+    /// minus the time-out rows (D4RL skips those transitions). Index `k` of that space is raw
+    /// row `qlearning_rows()[k]`; published preference indices live in this space.
+    pub fn qlearning_rows(&self) -> Vec<usize> {
+        let n = self.len();
+        (0..n.saturating_sub(1))
+            .filter(|&i| !self.timeouts[i])
+            .collect()
+    }
+
+    /// Sum of rewards over raw rows `start..start+len`, when rewards exist.
+    pub fn segment_return(&self, start: usize, len: usize) -> Option<f64> {
+        let r = self.rewards.as_ref()?;
+        r.get(start..start + len)
+            .map(|s| s.iter().map(|&x| x as f64).sum())
+    }
+
+    /// Checks the invariants every reader promises: equal column lengths and episodes that
+    /// tile the rows. Returns a description of the first violation.
+    pub fn check(&self) -> Result<(), String> {
+        let n = self.len();
+        let lens = [
+            ("observations", self.observations.rows),
+            ("terminals", self.terminals.len()),
+            ("timeouts", self.timeouts.len()),
+        ];
+        for (k, l) in lens {
+            if k == "observations" && self.obs_dim() == 0 {
+                continue;
+            }
+            if l != n {
+                return Err(format!("{k} has {l} rows, actions has {n}"));
+            }
+        }
+        if let Some(r) = &self.rewards {
+            if r.len() != n {
+                return Err(format!("rewards has {} rows, actions has {n}", r.len()));
+            }
+        }
+        if let Some(s) = &self.states {
+            if s.rows != n {
+                return Err(format!("states has {} rows, actions has {n}", s.rows));
+            }
+        }
+        let mut next = 0;
+        for (i, e) in self.episodes.iter().enumerate() {
+            if e.start != next || e.len == 0 {
+                return Err(format!("episode {i} starts at {} (expected {next})", e.start));
+            }
+            next += e.len;
+        }
+        if next != n {
+            return Err(format!("episodes cover {next} of {n} rows"));
+        }
+        Ok(())
+    }
+}
+
+/// Minimum, mean and maximum of a list of numbers.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Spread {
+    /// Smallest value.
+    pub min: f64,
+    /// Arithmetic mean.
+    pub mean: f64,
+    /// Largest value.
+    pub max: f64,
+}
+
+impl Spread {
+    /// The spread of `xs`; `None` when empty.
+    pub fn of(xs: impl IntoIterator<Item = f64>) -> Option<Spread> {
+        let mut n = 0usize;
+        let (mut min, mut max, mut sum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
+        for x in xs {
+            n += 1;
+            min = min.min(x);
+            max = max.max(x);
+            sum += x;
+        }
+        (n > 0).then(|| Spread {
+            min,
+            mean: sum / n as f64,
+            max,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn episodes_split_at_terminal_or_timeout_and_keep_partial_tail() {
+        let t = [false, true, false, false, false, false];
+        let o = [false, false, false, true, false, false];
+        let r = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];
+        let eps = TrajectoryStore::episodes_from_flags(&t, &o, Some(&r));
+        let got: Vec<_> = eps.iter().map(|e| (e.start, e.len, e.end, e.ret)).collect();
+        assert_eq!(
+            got,
+            vec![
+                (0, 2, EpisodeEnd::Terminal, Some(3.0)),
+                (2, 2, EpisodeEnd::Timeout, Some(7.0)),
+                (4, 2, EpisodeEnd::Partial, Some(11.0)),
+            ]
+        );
+    }
+
+    #[test]
+    fn locate_maps_rows_to_episode_offsets() {
+        let t = [false, true, false, true];
+        let f = [false; 4];
+        let s = TrajectoryStore {
+            actions: Matrix::new(4, 1, vec![0.0; 4]).unwrap(),
+            terminals: t.to_vec(),
+            timeouts: f.to_vec(),
+            episodes: TrajectoryStore::episodes_from_flags(&t, &f, None),
+            ..Default::default()
+        };
+        assert_eq!(s.locate(0), Some((0, 0)));
+        assert_eq!(s.locate(1), Some((0, 1)));
+        assert_eq!(s.locate(2), Some((1, 0)));
+        assert_eq!(s.locate(3), Some((1, 1)));
+        assert_eq!(s.locate(4), None);
+        assert!(s.check().is_ok());
+    }
+}
