@@ -19,12 +19,26 @@ pub fn episodes(store: &TrajectoryStore) -> PolarsResult<DataFrame> {
             Column::new("episode".into(), (0..e.len() as u32).collect::<Vec<_>>()),
             Column::new(
                 "name".into(),
-                e.iter().map(|x| x.name.clone()).collect::<Vec<Option<String>>>(),
+                e.iter()
+                    .map(|x| x.name.clone())
+                    .collect::<Vec<Option<String>>>(),
             ),
-            Column::new("start".into(), e.iter().map(|x| x.start as u64).collect::<Vec<_>>()),
-            Column::new("len".into(), e.iter().map(|x| x.len as u64).collect::<Vec<_>>()),
-            Column::new("return".into(), e.iter().map(|x| x.ret).collect::<Vec<Option<f64>>>()),
-            Column::new("end".into(), e.iter().map(|x| x.end.as_str()).collect::<Vec<_>>()),
+            Column::new(
+                "start".into(),
+                e.iter().map(|x| x.start as u64).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "len".into(),
+                e.iter().map(|x| x.len as u64).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "return".into(),
+                e.iter().map(|x| x.ret).collect::<Vec<Option<f64>>>(),
+            ),
+            Column::new(
+                "end".into(),
+                e.iter().map(|x| x.end.as_str()).collect::<Vec<_>>(),
+            ),
         ],
     )
 }
@@ -92,8 +106,14 @@ pub fn pairs(set: &PreferenceSet) -> PolarsResult<DataFrame> {
             Column::new("a_len".into(), a_len),
             Column::new("b_start".into(), b_start),
             Column::new("b_len".into(), b_len),
-            Column::new("first".into(), sums.iter().map(|s| s[0]).collect::<Vec<_>>()),
-            Column::new("second".into(), sums.iter().map(|s| s[1]).collect::<Vec<_>>()),
+            Column::new(
+                "first".into(),
+                sums.iter().map(|s| s[0]).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "second".into(),
+                sums.iter().map(|s| s[1]).collect::<Vec<_>>(),
+            ),
             Column::new("tie".into(), sums.iter().map(|s| s[2]).collect::<Vec<_>>()),
         ],
     )
@@ -113,13 +133,31 @@ pub fn votes(set: &PreferenceSet) -> PolarsResult<DataFrame> {
                     .map(|x| set.groups[x.group as usize].name.as_str())
                     .collect::<Vec<_>>(),
             ),
-            Column::new("round".into(), v.iter().map(|x| x.round as u32).collect::<Vec<_>>()),
-            Column::new("first".into(), v.iter().map(|x| x.first).collect::<Vec<_>>()),
-            Column::new("second".into(), v.iter().map(|x| x.second).collect::<Vec<_>>()),
+            Column::new(
+                "round".into(),
+                v.iter().map(|x| x.round as u32).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "first".into(),
+                v.iter().map(|x| x.first).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "second".into(),
+                v.iter().map(|x| x.second).collect::<Vec<_>>(),
+            ),
             Column::new("tie".into(), v.iter().map(|x| x.tie).collect::<Vec<_>>()),
-            Column::new("a_start".into(), segs.iter().map(|s| s.0.start).collect::<Vec<_>>()),
-            Column::new("b_start".into(), segs.iter().map(|s| s.1.start).collect::<Vec<_>>()),
-            Column::new("len".into(), segs.iter().map(|s| s.0.len).collect::<Vec<_>>()),
+            Column::new(
+                "a_start".into(),
+                segs.iter().map(|s| s.0.start).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "b_start".into(),
+                segs.iter().map(|s| s.1.start).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "len".into(),
+                segs.iter().map(|s| s.0.len).collect::<Vec<_>>(),
+            ),
         ],
     )
 }

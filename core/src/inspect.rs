@@ -211,10 +211,12 @@ pub fn summarise_store(
         episode_len: Spread::of(store.episodes.iter().map(|e| e.len as f64)),
         returns: Spread::of(store.episodes.iter().filter_map(|e| e.ret)),
         ends,
-        trailing_partial: store
-            .episodes
-            .last()
-            .is_some_and(|e| e.end == EpisodeEnd::Partial),
+        // Only D4RL marks ends with flags; demo files end every episode without one.
+        trailing_partial: format == "d4rl"
+            && store
+                .episodes
+                .last()
+                .is_some_and(|e| e.end == EpisodeEnd::Partial),
         qlearning_rows: (format == "d4rl").then(|| store.qlearning_rows().len()),
         obs_keys: store.obs_keys.clone(),
         masks,
@@ -339,12 +341,29 @@ pub fn inspect(path: &Path) -> ReadResult<Summary> {
     })
 }
 
-/// Checks that every segment of `set` lies inside `store` in the set's index space;
-/// `labels_path` names the label file in the error.
-pub fn check_against(set: &PreferenceSet, store: &TrajectoryStore, labels_path: &Path) -> ReadResult<()> {
-    let rows = match set.index_space {
-        IndexSpace::D4rlQlearning => store.qlearning_rows().len(),
-        IndexSpace::Raw => store.len(),
-    };
-    set.check_range(rows as u64, labels_path)
+/// Rows of `store` in index space `space`.
+pub fn rows_in(store: &TrajectoryStore, space: IndexSpace) -> u64 {
+    match space {
+        IndexSpace::D4rlQlearning => store.qlearning_rows().len() as u64,
+        IndexSpace::Raw => store.len() as u64,
+    }
+}
+
+/// Checks that every segment labelled at `labels_path` (label files or a preference set)
+/// lies inside `store`. Errors name the index file and position, or the set's segment.
+pub fn check_labels(labels_path: &Path, store: &TrajectoryStore) -> ReadResult<()> {
+    match detect(labels_path)? {
+        Detected::Labels(files) => {
+            let space = labels::index_space_for(files.env.as_deref());
+            labels::check_range(&files, &Default::default(), rows_in(store, space))
+        }
+        Detected::PrefSet => {
+            let set = PreferenceSet::load(labels_path)?;
+            set.check_range(rows_in(store, set.index_space), labels_path)
+        }
+        _ => Err(ReadError::Unrecognised {
+            path: labels_path.to_path_buf(),
+            detail: "expected label files or a preference set to check against the dataset".into(),
+        }),
+    }
 }

@@ -317,7 +317,10 @@ impl PreferenceSet {
     /// The two segments of pair `p`.
     pub fn pair_segments(&self, p: u32) -> (Segment, Segment) {
         let pair = self.pairs[p as usize];
-        (self.segments[pair.a as usize], self.segments[pair.b as usize])
+        (
+            self.segments[pair.a as usize],
+            self.segments[pair.b as usize],
+        )
     }
 
     /// Totals over all votes, or over one group's.
@@ -371,7 +374,11 @@ impl PreferenceSet {
             let (a, b) = other.pair_segments(v.pair);
             let g = gmap[v.group as usize];
             let mut p = 0;
-            for (vote, n) in [(Vote::First, v.first), (Vote::Second, v.second), (Vote::Tie, v.tie)] {
+            for (vote, n) in [
+                (Vote::First, v.first),
+                (Vote::Second, v.second),
+                (Vote::Tie, v.tie),
+            ] {
                 if n > 0 {
                     p = self.add_vote(a, b, g, v.round, vote, n)?;
                 }
@@ -381,7 +388,9 @@ impl PreferenceSet {
             }
         }
         for (k, val) in &other.metadata {
-            self.metadata.entry(k.clone()).or_insert_with(|| val.clone());
+            self.metadata
+                .entry(k.clone())
+                .or_insert_with(|| val.clone());
         }
         Ok(shared.len())
     }
@@ -446,12 +455,13 @@ impl PreferenceSet {
                 path: path.to_path_buf(),
             });
         }
-        let v: serde_json::Value = serde_json::from_slice(&bytes).map_err(|e| ReadError::Value {
-            path: path.to_path_buf(),
-            key: "/".into(),
-            detail: format!("not valid JSON ({e})"),
-            hint: "a preference set is a JSON file written by `uapa`".into(),
-        })?;
+        let v: serde_json::Value =
+            serde_json::from_slice(&bytes).map_err(|e| ReadError::Value {
+                path: path.to_path_buf(),
+                key: "/".into(),
+                detail: format!("not valid JSON ({e})"),
+                hint: "a preference set is a JSON file written by `uapa`".into(),
+            })?;
         let fmt = v.get("format").and_then(|f| f.as_str()).unwrap_or("");
         if fmt != PREFSET_FORMAT {
             return Err(ReadError::Value {
@@ -470,13 +480,12 @@ impl PreferenceSet {
                 hint: "upgrade uapa to read files written by a newer version".into(),
             });
         }
-        let mut set: PreferenceSet =
-            serde_json::from_value(v).map_err(|e| ReadError::Value {
-                path: path.to_path_buf(),
-                key: "/".into(),
-                detail: e.to_string(),
-                hint: "the file does not follow docs/formats/prefset.md".into(),
-            })?;
+        let mut set: PreferenceSet = serde_json::from_value(v).map_err(|e| ReadError::Value {
+            path: path.to_path_buf(),
+            key: "/".into(),
+            detail: e.to_string(),
+            hint: "the file does not follow docs/formats/prefset.md".into(),
+        })?;
         set.validate(path)?;
         set.reindex();
         Ok(set)
@@ -505,7 +514,10 @@ impl PreferenceSet {
             if v.pair >= np || v.group >= ng {
                 return Err(bad(
                     &format!("votes[{i}]"),
-                    format!("refers to pair {} of {np} / group {} of {ng}", v.pair, v.group),
+                    format!(
+                        "refers to pair {} of {np} / group {} of {ng}",
+                        v.pair, v.group
+                    ),
                 ));
             }
             if !seen.insert((v.pair, v.group, v.round)) {

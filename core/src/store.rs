@@ -244,7 +244,10 @@ impl TrajectoryStore {
         let mut next = 0;
         for (i, e) in self.episodes.iter().enumerate() {
             if e.start != next || e.len == 0 {
-                return Err(format!("episode {i} starts at {} (expected {next})", e.start));
+                return Err(format!(
+                    "episode {i} starts at {} (expected {next})",
+                    e.start
+                ));
             }
             next += e.len;
         }

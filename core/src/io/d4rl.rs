@@ -54,8 +54,16 @@ pub fn read(path: &Path, opts: &ReadOptions) -> ReadResult<TrajectoryStore> {
         &h5::dataset(path, root, "observations", HINT_KEYS)?,
         Some(n),
     )?;
-    let rewards = h5::read_column_f32(path, &h5::dataset(path, root, "rewards", HINT_KEYS)?, Some(n))?;
-    let terminals = h5::read_flags(path, &h5::dataset(path, root, "terminals", HINT_KEYS)?, Some(n))?;
+    let rewards = h5::read_column_f32(
+        path,
+        &h5::dataset(path, root, "rewards", HINT_KEYS)?,
+        Some(n),
+    )?;
+    let terminals = h5::read_flags(
+        path,
+        &h5::dataset(path, root, "terminals", HINT_KEYS)?,
+        Some(n),
+    )?;
     let mut metadata = BTreeMap::new();
     let timeouts = if root.link_exists("timeouts") {
         h5::read_flags(path, &h5::dataset(path, root, "timeouts", "")?, Some(n))?
@@ -70,7 +78,11 @@ pub fn read(path: &Path, opts: &ReadOptions) -> ReadResult<TrajectoryStore> {
         synth_timeouts(&terminals, opts.max_episode_steps)
     };
     let next_observations = if root.link_exists("next_observations") {
-        let m = h5::read_matrix_f32(path, &h5::dataset(path, root, "next_observations", "")?, Some(n))?;
+        let m = h5::read_matrix_f32(
+            path,
+            &h5::dataset(path, root, "next_observations", "")?,
+            Some(n),
+        )?;
         if m.cols != obs.cols {
             return Err(ReadError::Shape {
                 path: path.to_path_buf(),
@@ -374,9 +386,13 @@ mod tests {
     fn synthesised_timeouts_follow_d4rl_counter() {
         // max 3 steps: rows 2 and 5 time out; after the terminal at row 6 the counter
         // restarts at 1 (D4RL's quirk), so row 8 — not row 9 — times out.
-        let t = [false, false, false, false, false, false, true, false, false, false];
+        let t = [
+            false, false, false, false, false, false, true, false, false, false,
+        ];
         let got = synth_timeouts(&t, 3);
-        let want = [false, false, true, false, false, true, false, false, true, false];
+        let want = [
+            false, false, true, false, false, true, false, false, true, false,
+        ];
         assert_eq!(got, want);
     }
 }

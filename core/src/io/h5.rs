@@ -20,8 +20,7 @@ pub fn looks_like_hdf5(path: &Path) -> bool {
     };
     for off in [0u64, 512, 1024, 2048] {
         let mut b = [0u8; 8];
-        if f.seek(SeekFrom::Start(off)).is_ok() && f.read_exact(&mut b).is_ok() && &b == SIGNATURE
-        {
+        if f.seek(SeekFrom::Start(off)).is_ok() && f.read_exact(&mut b).is_ok() && &b == SIGNATURE {
             return true;
         }
     }
@@ -62,7 +61,9 @@ pub fn dtype_name(d: &TypeDescriptor) -> String {
         TypeDescriptor::Float(FloatSize::U4) => "float32".into(),
         TypeDescriptor::Float(FloatSize::U8) => "float64".into(),
         TypeDescriptor::Boolean => "bool".into(),
-        TypeDescriptor::VarLenUnicode | TypeDescriptor::VarLenAscii => "str (variable length)".into(),
+        TypeDescriptor::VarLenUnicode | TypeDescriptor::VarLenAscii => {
+            "str (variable length)".into()
+        }
         TypeDescriptor::FixedAscii(n) | TypeDescriptor::FixedUnicode(n) => format!("bytes{n}"),
         other => format!("{other}"),
     }
@@ -208,7 +209,12 @@ pub fn read_column_f32(path: &Path, ds: &Dataset, rows: Option<usize>) -> ReadRe
     Ok(v.into_iter().map(|x| x as f32).collect())
 }
 
-fn column_rows(path: &Path, ds: &Dataset, shape: &[usize], rows: Option<usize>) -> ReadResult<usize> {
+fn column_rows(
+    path: &Path,
+    ds: &Dataset,
+    shape: &[usize],
+    rows: Option<usize>,
+) -> ReadResult<usize> {
     let r = match shape {
         [r] | [r, 1] => *r,
         _ => {
@@ -307,7 +313,9 @@ pub fn scalar_text(path: &Path, key: &str, c: &hdf5::Container) -> ReadResult<St
         TypeDescriptor::FixedAscii(_) | TypeDescriptor::FixedUnicode(_) => {
             let raw = c.read_raw::<u8>();
             match raw {
-                Ok(b) => String::from_utf8_lossy(&b).trim_end_matches('\0').to_string(),
+                Ok(b) => String::from_utf8_lossy(&b)
+                    .trim_end_matches('\0')
+                    .to_string(),
                 Err(_) => fixed_string(c).map_err(err)?,
             }
         }

@@ -89,8 +89,12 @@ fn parse_uni_name(name: &str) -> Option<UniName> {
     })
 }
 
-/// Parses `indices_num500_q100` / `indices_2_num100` → (is_second, n, len).
-fn parse_pt_indices(name: &str) -> Option<(bool, usize, Option<u32>)> {
+/// What a Preference-Transformer index file name says: (is the second index file, query
+/// count, segment length when stated).
+type PtIndexName = (bool, usize, Option<u32>);
+
+/// Parses `indices_num500_q100` / `indices_2_num100`.
+fn parse_pt_indices(name: &str) -> Option<PtIndexName> {
     let (second, rest) = if let Some(r) = name.strip_prefix("indices_2_num") {
         (true, r)
     } else {
@@ -113,8 +117,12 @@ pub fn detect(path: &Path) -> ReadResult<Option<LabelFiles>> {
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
         (dir, name)
     };
-    let read_dir = std::fs::read_dir(if dir.as_os_str().is_empty() { Path::new(".") } else { &dir })
-        .map_err(|e| ReadError::io(&dir, e))?;
+    let read_dir = std::fs::read_dir(if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        &dir
+    })
+    .map_err(|e| ReadError::io(&dir, e))?;
     let mut names: Vec<String> = read_dir
         .filter_map(|e| e.ok())
         .map(|e| e.file_name().to_string_lossy().into_owned())
@@ -170,7 +178,7 @@ pub fn detect(path: &Path) -> ReadResult<Option<LabelFiles>> {
 
     // Preference Transformer.
     if names.iter().any(|n| n == "label_human") {
-        let pt: Vec<(String, (bool, usize, Option<u32>))> = names
+        let pt: Vec<(String, PtIndexName)> = names
             .iter()
             .filter_map(|n| parse_pt_indices(n).map(|p| (n.clone(), p)))
             .collect();
@@ -181,7 +189,9 @@ pub fn detect(path: &Path) -> ReadResult<Option<LabelFiles>> {
                 path: dir.clone(),
                 key: "indices_num* / indices_2_num*".into(),
                 found: Some(names.join(", ")),
-                hint: "a Preference-Transformer label folder holds label_human with both index files".into(),
+                hint:
+                    "a Preference-Transformer label folder holds label_human with both index files"
+                        .into(),
             });
         };
         let env = dir.file_name().map(|n| n.to_string_lossy().into_owned());
@@ -228,14 +238,18 @@ fn int_vector(path: &Path, v: Value) -> ReadResult<Vec<i64>> {
                     found: format!("{:?}", a.shape),
                 });
             }
-            a.to_i64().ok_or_else(|| dtype_err(format!("numpy {}", a.dtype)))
+            a.to_i64()
+                .ok_or_else(|| dtype_err(format!("numpy {}", a.dtype)))
         }
         Value::List(items) => items
             .into_iter()
             .enumerate()
             .map(|(i, x)| match x {
                 Value::Int(n) => Ok(n),
-                other => Err(dtype_err(format!("list item {i} is a {}", other.type_name()))),
+                other => Err(dtype_err(format!(
+                    "list item {i} is a {}",
+                    other.type_name()
+                ))),
             })
             .collect(),
         other => Err(dtype_err(other.type_name().into())),
@@ -263,7 +277,8 @@ fn scripted_votes(path: &Path, a: &NdArray) -> ReadResult<Vec<Vote>> {
                 path: path.to_path_buf(),
                 key: format!("[{i}]"),
                 detail: format!("label row [{x}, {y}] is not [1,0], [0,1] or [0.5,0.5]"),
-                hint: "soft labels are not supported; this is not a Clean-Offline-RLHF label file".into(),
+                hint: "soft labels are not supported; this is not a Clean-Offline-RLHF label file"
+                    .into(),
             }),
         })
         .collect()
@@ -308,7 +323,10 @@ pub fn import(files: &LabelFiles, opts: &ImportOptions) -> ReadResult<Preference
             return Err(ReadError::Shape {
                 path: p.clone(),
                 key: "<pickle root>".into(),
-                expected: format!("(N,) with N >= {n}, the number of labels in {}", files.labels.display()),
+                expected: format!(
+                    "(N,) with N >= {n}, the number of labels in {}",
+                    files.labels.display()
+                ),
                 found: format!("({},)", idx.len()),
             });
         }
@@ -344,7 +362,10 @@ pub fn import(files: &LabelFiles, opts: &ImportOptions) -> ReadResult<Preference
     };
     let g = set
         .add_group(Group {
-            name: opts.group.clone().unwrap_or_else(|| files.format.name().into()),
+            name: opts
+                .group
+                .clone()
+                .unwrap_or_else(|| files.format.name().into()),
             kind,
             sources,
             note: String::new(),
@@ -367,8 +388,7 @@ pub fn import(files: &LabelFiles, opts: &ImportOptions) -> ReadResult<Preference
                 hint: String::new(),
             })?;
     }
-    set.metadata
-        .insert("segment_len".into(), len.to_string());
+    set.metadata.insert("segment_len".into(), len.to_string());
     if files.format == LabelFormat::PreferenceTransformer {
         let extra = i1.len() - n;
         set.metadata
@@ -377,8 +397,39 @@ pub fn import(files: &LabelFiles, opts: &ImportOptions) -> ReadResult<Preference
     Ok(set)
 }
 
+/// Checks that every labelled segment of `files` fits in an index space of `rows` rows,
+/// naming the index file and position of the first that does not.
+pub fn check_range(files: &LabelFiles, opts: &ImportOptions, rows: u64) -> ReadResult<()> {
+    let n = match read_pickle(&files.labels)? {
+        Value::Array(a) => a.shape.first().copied().unwrap_or(0),
+        Value::List(l) => l.len(),
+        _ => 0,
+    };
+    let len = opts.segment_len.unwrap_or(files.segment_len);
+    let space = index_space_for(files.env.as_deref());
+    for p in [&files.indices_1, &files.indices_2] {
+        let idx = int_vector(p, read_pickle(p)?)?;
+        for (pos, &start) in idx.iter().enumerate().take(n) {
+            let end = start as u64 + len as u64;
+            if start < 0 || end > rows {
+                return Err(ReadError::IndexOutOfRange {
+                    path: p.clone(),
+                    key: "<pickle root>".into(),
+                    position: pos,
+                    index: start.max(0) as u64,
+                    len,
+                    end,
+                    limit: rows,
+                    space: space.as_str().into(),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Robomimic tasks index raw demo rows; D4RL tasks index `qlearning_dataset` rows.
-fn index_space_for(env: Option<&str>) -> IndexSpace {
+pub fn index_space_for(env: Option<&str>) -> IndexSpace {
     let robomimic = ["Lift", "Can", "Square", "Transport", "ToolHang"];
     match env {
         Some(e) if robomimic.iter().any(|r| e.starts_with(r)) => IndexSpace::Raw,
@@ -405,8 +456,14 @@ mod tests {
 
     #[test]
     fn parses_pt_index_names() {
-        assert_eq!(parse_pt_indices("indices_num500_q100"), Some((false, 500, Some(100))));
-        assert_eq!(parse_pt_indices("indices_2_num100"), Some((true, 100, None)));
+        assert_eq!(
+            parse_pt_indices("indices_num500_q100"),
+            Some((false, 500, Some(100)))
+        );
+        assert_eq!(
+            parse_pt_indices("indices_2_num100"),
+            Some((true, 100, None))
+        );
         assert_eq!(parse_pt_indices("label_human"), None);
     }
 }

@@ -145,7 +145,7 @@ impl NdArray {
         let s = self.dtype.size();
         let chunks = self.data.chunks_exact(s);
         match self.dtype {
-            DType::Int(_) => Some(chunks.map(|c| sign_extend(c)).collect()),
+            DType::Int(_) => Some(chunks.map(sign_extend).collect()),
             DType::UInt(8) => chunks
                 .map(|c| i64::try_from(u64::from_le_bytes(c.try_into().ok()?)).ok())
                 .collect(),
@@ -163,9 +163,7 @@ impl NdArray {
                 .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f64)
                 .collect(),
             DType::Float(_) => chunks
-                .map(|c| {
-                    f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])
-                })
+                .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
                 .collect(),
             DType::Bool => chunks.map(|c| (c[0] != 0) as u8 as f64).collect(),
             DType::Int(_) => chunks.map(|c| sign_extend(c) as f64).collect(),
@@ -841,7 +839,7 @@ impl<'a> Machine<'a> {
 }
 
 fn pairs(items: Vec<Value>) -> Option<Vec<(Value, Value)>> {
-    if items.len() % 2 != 0 {
+    if !items.len().is_multiple_of(2) {
         return None;
     }
     let mut it = items.into_iter();
@@ -874,7 +872,7 @@ mod tests {
         b.extend_from_slice(&[b'K', 0, 0x85, b'C', 1, b'b', 0x87, b'R']);
         b.push(b'(');
         b.extend_from_slice(&[b'K', 1]);
-        b.extend_from_slice(&[b'M']);
+        b.push(b'M');
         b.extend_from_slice(&(values.len() as u16).to_le_bytes());
         b.push(0x85);
         s(&mut b, "numpy");
@@ -885,7 +883,7 @@ mod tests {
         b.push(b'(');
         b.extend_from_slice(&[b'K', 3]);
         s(&mut b, "<");
-        b.extend_from_slice(&[b'N', b'N', b'N', b'J']);
+        b.extend_from_slice(b"NNNJ");
         b.extend_from_slice(&(-1i32).to_le_bytes());
         b.push(b'J');
         b.extend_from_slice(&(-1i32).to_le_bytes());
@@ -894,7 +892,7 @@ mod tests {
         for v in values {
             b.extend_from_slice(&v.to_le_bytes());
         }
-        b.extend_from_slice(&[b't', b'b', b'.']);
+        b.extend_from_slice(b"tb.");
         b
     }
 
@@ -943,7 +941,11 @@ mod tests {
     fn unknown_opcode_names_itself() {
         // NEWOBJ (0x81) is a real opcode, but not one this reader runs.
         match read(&[0x80, 4, b')', 0x81, b'.']) {
-            Err(PickleError::UnknownOpcode { opcode, name, offset }) => {
+            Err(PickleError::UnknownOpcode {
+                opcode,
+                name,
+                offset,
+            }) => {
                 assert_eq!((opcode, name, offset), (0x81, "NEWOBJ", 3))
             }
             other => panic!("{other:?}"),

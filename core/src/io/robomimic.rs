@@ -91,17 +91,18 @@ pub fn read(path: &Path, opts: &ReadOptions) -> ReadResult<RobomimicData> {
         .group("data")
         .map_err(|e| ReadError::hdf5(path, "data", e))?;
     let env_args_text = h5::attr_text(path, &data, "env_args")?;
-    let env_args = match &env_args_text {
-        Some(t) => Some(serde_json::from_str::<serde_json::Value>(t).map_err(|e| {
-            ReadError::Value {
-                path: path.to_path_buf(),
-                key: "data@env_args".into(),
-                detail: format!("not valid JSON ({e})"),
-                hint: "env_args must be the JSON robomimic writes".into(),
-            }
-        })?),
-        None => None,
-    };
+    let env_args =
+        match &env_args_text {
+            Some(t) => Some(serde_json::from_str::<serde_json::Value>(t).map_err(|e| {
+                ReadError::Value {
+                    path: path.to_path_buf(),
+                    key: "data@env_args".into(),
+                    detail: format!("not valid JSON ({e})"),
+                    hint: "env_args must be the JSON robomimic writes".into(),
+                }
+            })?),
+            None => None,
+        };
     let env_attr = h5::attr_text(path, &data, "env")?;
     let env_name = env_args
         .as_ref()
@@ -226,6 +227,9 @@ fn read_masks(path: &Path, file: &hdf5::File) -> ReadResult<BTreeMap<String, Vec
     Ok(out)
 }
 
+/// Observation keys with their widths, in column order.
+type ObsKeys = Vec<(String, usize)>;
+
 #[derive(Default)]
 struct Accumulator {
     rows: usize,
@@ -275,12 +279,23 @@ fn append<T: Copy>(
 }
 
 impl Accumulator {
-    fn add_demo(&mut self, path: &Path, g: &Group, name: &str, opts: &ReadOptions) -> ReadResult<()> {
+    fn add_demo(
+        &mut self,
+        path: &Path,
+        g: &Group,
+        name: &str,
+        opts: &ReadOptions,
+    ) -> ReadResult<()> {
         let first = self.episodes.is_empty();
         let key = |k: &str| format!("data/{name}/{k}");
         let actions = h5::read_matrix_f32(
             path,
-            &h5::dataset(path, g, "actions", "every demo needs actions (T, action_dim)")?,
+            &h5::dataset(
+                path,
+                g,
+                "actions",
+                "every demo needs actions (T, action_dim)",
+            )?,
             None,
         )?;
         let t = actions.rows;
@@ -318,7 +333,9 @@ impl Accumulator {
             if !g.link_exists(grp) {
                 continue;
             }
-            let og = g.group(grp).map_err(|e| ReadError::hdf5(path, &key(grp), e))?;
+            let og = g
+                .group(grp)
+                .map_err(|e| ReadError::hdf5(path, &key(grp), e))?;
             let (m, keys) = self.read_obs(path, &og, &key(grp), t, opts)?;
             if slot_is_next {
                 append(path, &key(grp), &mut self.next_obs, m, first)?;
@@ -376,7 +393,7 @@ impl Accumulator {
         prefix: &str,
         t: usize,
         opts: &ReadOptions,
-    ) -> ReadResult<(Matrix<f32>, Vec<(String, usize)>)> {
+    ) -> ReadResult<(Matrix<f32>, ObsKeys)> {
         let mut names = match &opts.obs_keys {
             Some(k) => k.clone(),
             None => og
@@ -416,7 +433,14 @@ impl Accumulator {
                 data.extend_from_slice(p.row(i));
             }
         }
-        Ok((Matrix { rows: t, cols, data }, keys))
+        Ok((
+            Matrix {
+                rows: t,
+                cols,
+                data,
+            },
+            keys,
+        ))
     }
 }
 
@@ -495,7 +519,10 @@ fn write_to(path: &Path, s: &TrajectoryStore, o: &WriteOptions) -> ReadResult<()
             .create("dones")
             .map_err(|e| err(&k("dones"), e))?;
         if o.obs {
-            for (grp, src) in [("obs", Some(&s.observations)), ("next_obs", s.next_observations.as_ref())] {
+            for (grp, src) in [
+                ("obs", Some(&s.observations)),
+                ("next_obs", s.next_observations.as_ref()),
+            ] {
                 let Some(src) = src else { continue };
                 let og = g.create_group(grp).map_err(|e| err(&k(grp), e))?;
                 let mut col = 0;
@@ -545,7 +572,10 @@ mod tests {
             .filter_map(|n| demo_number(n).map(|k| (k, *n)))
             .collect();
         v.sort();
-        assert_eq!(v.iter().map(|x| x.1).collect::<Vec<_>>(), ["demo_1", "demo_2", "demo_10"]);
+        assert_eq!(
+            v.iter().map(|x| x.1).collect::<Vec<_>>(),
+            ["demo_1", "demo_2", "demo_10"]
+        );
         assert_eq!(demo_number("mask"), None);
     }
 }

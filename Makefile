@@ -1,0 +1,49 @@
+# uapa — two commands on a fresh machine:
+#   make demo   the main job on the embedded default
+#   make test   every test
+# Both install what is missing first (apt packages, the MuJoCo library) and share one
+# cargo profile, so nothing compiles twice.
+
+SHELL := /bin/bash
+CARGO ?= cargo
+UAPA_FIXTURES ?= $(abspath ../shared/fixtures)
+export UAPA_FIXTURES
+UAPA := target/debug/uapa
+
+.PHONY: all setup build demo test lint fmt fuzz clean-deps help
+
+all: test
+
+help:
+	@echo "make demo   - inspect and export the embedded default data (shared fixtures)"
+	@echo "make test   - build and run every test (cargo test --workspace)"
+	@echo "make lint   - cargo fmt --check and clippy -D warnings"
+	@echo "make fuzz   - run the pickle-reader fuzz target (FUZZ_SECONDS=60)"
+
+setup:
+	@./scripts/setup-deps.sh
+
+build: setup
+	$(CARGO) build --workspace
+
+demo: build
+	@./scripts/demo.sh
+
+# The end-to-end tests run target/debug/uapa, which `cargo test` alone does not rebuild.
+test: setup
+	$(CARGO) build --workspace --bins
+	$(CARGO) test --workspace
+
+lint: setup
+	$(CARGO) fmt --all -- --check
+	$(CARGO) clippy --workspace --all-targets -- -D warnings
+
+fmt:
+	$(CARGO) fmt --all
+
+FUZZ_SECONDS ?= 60
+fuzz: setup
+	@./scripts/fuzz.sh $(FUZZ_SECONDS)
+
+clean-deps:
+	rm -rf .deps

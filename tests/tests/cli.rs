@@ -1,0 +1,238 @@
+//! End-to-end tests of the `uapa` binary, run as a user would run it.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+use uapa_core::io::d4rl;
+use uapa_core::store::{Matrix, TrajectoryStore};
+
+/// The `uapa` binary cargo built beside this test (`target/<profile>/uapa`).
+fn uapa() -> Command {
+    let exe = std::env::current_exe().expect("test binary path");
+    // target/<profile>/deps/cli-<hash> → target/<profile>/uapa
+    let bin = exe
+        .parent()
+        .and_then(|d| d.parent())
+        .map(|d| d.join("uapa"))
+        .expect("target dir");
+    assert!(
+        bin.exists(),
+        "{} is missing: run `cargo build -p uapa` (make test does) before these tests",
+        bin.display()
+    );
+    Command::new(bin)
+}
+
+fn run(args: &[&str]) -> Output {
+    uapa().args(args).output().expect("uapa runs")
+}
+
+fn fixtures() -> Option<PathBuf> {
+    let dir = std::env::var_os("UAPA_FIXTURES")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures"));
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        println!(
+            "SKIP: fixtures folder {} not found (set UAPA_FIXTURES)",
+            dir.display()
+        );
+        None
+    }
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+#[test]
+fn help_teaches_with_examples() {
+    let o = run(&["--help"]);
+    assert!(o.status.success());
+    let t = text(&o.stdout);
+    for sub in ["inspect", "export", "import"] {
+        assert!(t.contains(sub), "{t}");
+        let o = run(&[sub, "--help"]);
+        assert!(o.status.success(), "{sub} --help failed");
+        assert!(
+            text(&o.stdout).contains("Examples:"),
+            "{sub} --help has no examples"
+        );
+    }
+}
+
+#[test]
+fn inspect_json_reports_real_crowd_label_counts() {
+    let Some(fx) = fixtures() else { return };
+    let p =
+        fx.join("clean_offline_rlhf/crowdsource_human_labels/hopper-medium-replay-v2_human_labels");
+    let o = run(&["inspect", p.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["kind"], "preferences");
+    assert_eq!(v["pairs"], 2000);
+    let g = &v["groups"][0];
+    assert_eq!(
+        (g["first"].as_u64(), g["second"].as_u64(), g["tie"].as_u64()),
+        (Some(875), Some(833), Some(292))
+    );
+}
+
+#[test]
+fn inspect_text_summarises_robosuite_demos() {
+    let Some(fx) = fixtures() else { return };
+    let p = fx.join("robosuite141/robosuite/models/assets/demonstrations/lift/demo.hdf5");
+    let o = run(&["inspect", p.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let t = text(&o.stdout);
+    assert!(
+        t.contains("robosuite-raw")
+            && t.contains("transitions    1384")
+            && t.contains("episodes       3"),
+        "{t}"
+    );
+}
+
+#[test]
+fn import_merges_groups_and_export_writes_tables() {
+    let Some(fx) = fixtures() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let crowd =
+        fx.join("clean_offline_rlhf/crowdsource_human_labels/hopper-medium-replay-v2_human_labels");
+    let scripted =
+        fx.join("clean_offline_rlhf/generated_fake_labels/hopper-medium-replay-v2_fake_labels");
+    let set = dir.path().join("h.prefs.json");
+    let o = run(&[
+        "import",
+        crowd.to_str().unwrap(),
+        scripted.to_str().unwrap(),
+        "--out",
+        set.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(text(&o.stdout).contains("2000 of its 2000 pairs coincide"));
+
+    let o = run(&["inspect", set.to_str().unwrap(), "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["groups"].as_array().unwrap().len(), 2);
+    assert_eq!(v["groups"][1]["tie"], 92);
+
+    let csv = dir.path().join("votes.csv");
+    let o = run(&[
+        "export",
+        set.to_str().unwrap(),
+        "--to",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let body = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = body.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "pair,group,round,first,second,tie,a_start,b_start,len"
+    );
+    assert_eq!(lines.count(), 4000);
+
+    let pq = dir.path().join("pairs.parquet");
+    let o = run(&[
+        "export",
+        set.to_str().unwrap(),
+        "--to",
+        pq.to_str().unwrap(),
+        "--table",
+        "pairs",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let b = std::fs::read(&pq).unwrap();
+    assert!(
+        b.starts_with(b"PAR1") && b.ends_with(b"PAR1"),
+        "not a Parquet file"
+    );
+}
+
+fn toy_dataset(path: &std::path::Path) {
+    // Two episodes of 5 rows; the second times out at row 9, the last row, which D4RL drops
+    // anyway → 9 qlearning rows.
+    let n = 10;
+    let mut timeouts = vec![false; n];
+    let mut terminals = vec![false; n];
+    terminals[4] = true;
+    timeouts[9] = true;
+    let rewards = vec![1.0f32; n];
+    let store = TrajectoryStore {
+        observations: Matrix::new(n, 2, vec![0.5; 2 * n]).unwrap(),
+        actions: Matrix::new(n, 1, vec![0.0; n]).unwrap(),
+        episodes: TrajectoryStore::episodes_from_flags(&terminals, &timeouts, Some(&rewards)),
+        rewards: Some(rewards),
+        terminals,
+        timeouts,
+        ..Default::default()
+    };
+    d4rl::write(path, &store, &Default::default()).unwrap();
+}
+
+#[test]
+fn dataset_export_and_range_check_errors() {
+    let Some(fx) = fixtures() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("toy.hdf5");
+    toy_dataset(&ds);
+    let csv = dir.path().join("t.csv");
+    let o = run(&[
+        "export",
+        ds.to_str().unwrap(),
+        "--to",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert_eq!(std::fs::read_to_string(&csv).unwrap().lines().count(), 11);
+
+    let o = run(&["inspect", ds.to_str().unwrap(), "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["qlearning_rows"], 9);
+    assert_eq!(v["episodes"], 2);
+
+    // Real labels against a 10-row dataset: out of range, exit 1, file named.
+    let labels = fx.join("preference_transformer/human_label/hopper-medium-replay-v2");
+    let o = run(&[
+        "inspect",
+        labels.to_str().unwrap(),
+        "--dataset",
+        ds.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = text(&o.stderr);
+    assert!(
+        e.contains("indices_num500") && e.contains("9 rows") && e.contains("d4rl-qlearning"),
+        "{e}"
+    );
+}
+
+#[test]
+fn bad_paths_fail_with_a_message_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("nope.hdf5");
+    let o = run(&["inspect", missing.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(text(&o.stderr).starts_with("error: ") && text(&o.stderr).contains("nope.hdf5"));
+
+    let empty = dir.path().join("empty.hdf5");
+    std::fs::write(&empty, b"").unwrap();
+    let o = run(&["inspect", empty.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(text(&o.stderr).contains("empty"), "{}", text(&o.stderr));
+
+    let junk = dir.path().join("junk.bin");
+    std::fs::write(&junk, b"\x00\x01\x02 definitely not data").unwrap();
+    let o = run(&["inspect", junk.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = text(&o.stderr);
+    assert!(
+        e.contains("not a format uapa reads") && !e.contains("panicked"),
+        "{e}"
+    );
+
+    let o = run(&["export", junk.to_str().unwrap(), "--to", "x.xlsx"]);
+    assert_eq!(o.status.code(), Some(1));
+}
