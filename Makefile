@@ -23,15 +23,18 @@ help:
 setup:
 	@./scripts/setup-deps.sh
 
+# --all-targets: dev-dependencies change the features of shared crates (polars, clap…);
+# building every target at once gives demo and test one feature set, so nothing
+# compiles twice.
 build: setup
-	$(CARGO) build --workspace
+	$(CARGO) build --workspace --all-targets
 
 demo: build
 	@./scripts/demo.sh
 
-# The end-to-end tests run target/debug/uapa, which `cargo test` alone does not rebuild.
-test: setup
-	$(CARGO) build --workspace --bins
+# The end-to-end tests run target/debug/uapa, which `cargo test` alone does not rebuild:
+# `build` makes it first.
+test: build
 	$(CARGO) test --workspace
 
 lint: setup
