@@ -82,6 +82,65 @@ Examples:
         #[arg(long)]
         append: bool,
     },
+    /// Preference-uncertainty diagnostics: posteriors, disagreement, agreement, suspects.
+    #[command(after_help = "\
+Inputs are merged as annotator groups (pairs over the same two segments coincide). With
+--out, every table is written as Parquet (suspects also as CSV, for re-labelling):
+segments, trajectories (with --dataset), pairs, groups, rounds, suspects, queries, and
+summary.json.
+
+Examples:
+  uapa diagnose crowd_labels/ scripted_labels/
+  uapa diagnose hopper.prefs.json --dataset hopper-medium-replay-v2.hdf5 --out reports/hopper
+  uapa diagnose crowd/ scripted/ --group-weight uni-rlhf-scripted=0.5 --tie-weight 0")]
+    Diagnose(DiagnoseArgs),
+}
+
+/// Arguments of `uapa diagnose`.
+#[derive(Debug, clap::Args)]
+pub struct DiagnoseArgs {
+    /// Label folders or files, or preference sets.
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// The dataset the labels index: adds per-trajectory posteriors and segment returns.
+    #[arg(long, value_name = "HDF5")]
+    pub dataset: Option<PathBuf>,
+    /// Write every table here.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Prior Beta(α0, β0), as `a,b`.
+    #[arg(long, default_value = "1,1", value_parser = parse_prior)]
+    pub prior: (f64, f64),
+    /// Share of a tie credited to each side as a win (0 ignores ties).
+    #[arg(long, default_value_t = 0.5)]
+    pub tie_weight: f64,
+    /// Weight of a group's votes, as `name=w` (repeatable).
+    #[arg(long, value_name = "NAME=W", value_parser = parse_weight)]
+    pub group_weight: Vec<(String, f64)>,
+    /// Mass of credible intervals.
+    #[arg(long, default_value_t = 0.95)]
+    pub mass: f64,
+    /// Rows to show in each ranked list.
+    #[arg(long, default_value_t = 10)]
+    pub top: usize,
+    /// Add P(φ_a > φ_b) from the segment posteriors to the pairs table (slow on huge sets).
+    #[arg(long)]
+    pub strength: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_prior(s: &str) -> Result<(f64, f64), String> {
+    let (a, b) = s.split_once(',').ok_or("expected `a,b`, e.g. 1,1")?;
+    let p = |x: &str| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}"));
+    Ok((p(a)?, p(b)?))
+}
+
+fn parse_weight(s: &str) -> Result<(String, f64), String> {
+    let (n, w) = s.split_once('=').ok_or("expected `name=weight`, e.g. crowd=0.5")?;
+    let w = w.trim().parse::<f64>().map_err(|e| format!("{w:?}: {e}"))?;
+    Ok((n.trim().to_string(), w))
 }
 
 /// Tables `uapa export` can write.

@@ -1,17 +1,20 @@
 //! The `uapa` binary: a thin command-line layer over `uapa-core`.
 
 mod cli;
+#[macro_use]
+mod out;
+mod diagnose;
 mod render;
 
 use std::process::ExitCode;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::Parser;
 
 use cli::{Cli, Command, Table};
 use uapa_core::inspect::{self, Loaded};
 use uapa_core::io::labels;
-use uapa_core::{frames, PreferenceSet};
+use uapa_core::frames;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -47,7 +50,7 @@ fn run(cli: Cli) -> Result<()> {
                 };
                 inspect::check_labels(&path, &store)?;
                 if !json {
-                    println!(
+                    outln!(
                         "all {} segments lie inside {} ({} index space, {} rows)",
                         p.segments,
                         ds.display(),
@@ -57,9 +60,9 @@ fn run(cli: Cli) -> Result<()> {
                 }
             }
             if json {
-                println!("{}", serde_json::to_string_pretty(&summary)?);
+                outln!("{}", serde_json::to_string_pretty(&summary)?);
             } else {
-                print!("{}", render::summary(&summary));
+                out::emit(&render::summary(&summary));
             }
             Ok(())
         }
@@ -85,7 +88,7 @@ fn run(cli: Cli) -> Result<()> {
                 }
             };
             frames::write(&mut df, &to)?;
-            println!(
+            outln!(
                 "wrote {} rows × {} columns to {}",
                 df.height(),
                 df.width(),
@@ -102,48 +105,31 @@ fn run(cli: Cli) -> Result<()> {
             append,
         } => {
             if group.is_some() && inputs.len() > 1 {
-                bail!(
-                    "--group names one group; with several inputs each is named after its format"
+                bail!("--group names one group; with several inputs each is named after its format");
+            }
+            let mut all = inputs.clone();
+            if append && out.exists() {
+                all.insert(0, out.clone());
+            }
+            let opts = labels::ImportOptions {
+                group,
+                round,
+                segment_len,
+            };
+            let (set, notes) = inspect::load_preferences(&all, &opts)?;
+            for n in notes.iter().filter(|n| n.shared.is_some()) {
+                outln!(
+                    "{}: {} of its {} pairs coincide with pairs already in the set",
+                    n.path.display(),
+                    n.shared.unwrap_or(0),
+                    n.pairs
                 );
             }
-            let mut set: Option<PreferenceSet> = if append && out.exists() {
-                Some(PreferenceSet::load(&out)?)
-            } else {
-                None
-            };
-            for input in &inputs {
-                let next = match inspect::detect(input)? {
-                    inspect::Detected::Labels(files) => labels::import(
-                        &files,
-                        &labels::ImportOptions {
-                            group: group.clone(),
-                            round,
-                            segment_len,
-                        },
-                    )?,
-                    inspect::Detected::PrefSet => PreferenceSet::load(input)?,
-                    other => bail!("{} is a {other:?} dataset, not labels", input.display()),
-                };
-                match &mut set {
-                    None => set = Some(next),
-                    Some(s) => {
-                        let shared = s
-                            .merge(&next)
-                            .with_context(|| format!("merging {}", input.display()))?;
-                        println!(
-                            "{}: {} of its {} pairs coincide with pairs already in the set",
-                            input.display(),
-                            shared,
-                            next.pairs.len()
-                        );
-                    }
-                }
-            }
-            let set = set.expect("at least one input");
             set.save(&out)?;
             let s = inspect::summarise_prefs(&set, "uapa.prefset", &out);
-            print!("{}", render::summary(&inspect::Summary::Preferences(s)));
+            out::emit(&render::summary(&inspect::Summary::Preferences(s)));
             Ok(())
         }
+        Command::Diagnose(args) => diagnose::run(args),
     }
 }

@@ -341,6 +341,59 @@ pub fn inspect(path: &Path) -> ReadResult<Summary> {
     })
 }
 
+/// What happened to one input of [`load_preferences`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MergeNote {
+    /// The input.
+    pub path: PathBuf,
+    /// Its pairs.
+    pub pairs: usize,
+    /// How many of them were already in the set (`None` for the first input).
+    pub shared: Option<usize>,
+}
+
+/// Loads label files and preference sets and merges them into one set, each label input
+/// becoming a group (pairs over the same two segments are merged). `opts.group` names the
+/// group of a single label input.
+pub fn load_preferences(
+    inputs: &[PathBuf],
+    opts: &labels::ImportOptions,
+) -> Result<(PreferenceSet, Vec<MergeNote>), crate::prefs::PrefError> {
+    let mut set: Option<PreferenceSet> = None;
+    let mut notes = Vec::new();
+    for input in inputs {
+        let next = match detect(input)? {
+            Detected::Labels(files) => labels::import(&files, opts)?,
+            Detected::PrefSet => PreferenceSet::load(input)?,
+            _ => {
+                return Err(ReadError::Unrecognised {
+                    path: input.clone(),
+                    detail: "this is a dataset; give label files or a preference set".into(),
+                }
+                .into())
+            }
+        };
+        let pairs = next.pairs.len();
+        let shared = match &mut set {
+            None => {
+                set = Some(next);
+                None
+            }
+            Some(s) => Some(s.merge(&next)?),
+        };
+        notes.push(MergeNote {
+            path: input.clone(),
+            pairs,
+            shared,
+        });
+    }
+    let set = set.ok_or_else(|| ReadError::Unrecognised {
+        path: PathBuf::new(),
+        detail: "no inputs given".into(),
+    })?;
+    Ok((set, notes))
+}
+
 /// Rows of `store` in index space `space`.
 pub fn rows_in(store: &TrajectoryStore, space: IndexSpace) -> u64 {
     match space {

@@ -31,7 +31,8 @@ pub struct DawidSkene {
     pub confusion: Vec<[[f64; 3]; 3]>,
     /// Per group: Σ_k prior_k · confusion_kk.
     pub reliability: Vec<f64>,
-    /// Per pair with votes: posterior over the true class.
+    /// Per pair with votes: posterior over the true class (not in JSON summaries).
+    #[serde(skip_serializing)]
     pub posterior: Vec<(u32, [f64; 3])>,
 }
 

@@ -43,8 +43,7 @@ pub struct Report {
     pub set: agreement::SetStats,
     /// Per group agreement with the others.
     pub groups: Vec<agreement::GroupAgreement>,
-    /// Dawid–Skene reliability (posterior per pair omitted from JSON summaries).
-    #[serde(skip_serializing)]
+    /// Dawid–Skene reliability (its per-pair posteriors are left out of JSON).
     pub dawid_skene: dawid_skene::DawidSkene,
     /// Per pair.
     #[serde(skip_serializing)]
