@@ -10,7 +10,7 @@ UAPA_FIXTURES ?= $(abspath ../shared/fixtures)
 export UAPA_FIXTURES
 UAPA := target/debug/uapa
 
-.PHONY: all setup build demo test lint fmt fuzz clean-deps help
+.PHONY: all setup build demo test lint fmt fuzz bench clean-deps help
 
 all: test
 
@@ -19,6 +19,7 @@ help:
 	@echo "make test   - build and run every test (cargo test --workspace)"
 	@echo "make lint   - cargo fmt --check and clippy -D warnings"
 	@echo "make fuzz   - run the pickle-reader fuzz target (FUZZ_SECONDS=60)"
+	@echo "make bench  - criterion benchmarks, summarised in reports/bench.md"
 
 setup:
 	@./scripts/setup-deps.sh
@@ -47,6 +48,10 @@ fmt:
 FUZZ_SECONDS ?= 60
 fuzz: setup
 	@./scripts/fuzz.sh $(FUZZ_SECONDS)
+
+bench: setup
+	$(CARGO) bench -p uapa-core --bench diagnostics
+	@python3 scripts/bench-report.py
 
 clean-deps:
 	rm -rf .deps

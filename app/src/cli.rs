@@ -138,7 +138,9 @@ fn parse_prior(s: &str) -> Result<(f64, f64), String> {
 }
 
 fn parse_weight(s: &str) -> Result<(String, f64), String> {
-    let (n, w) = s.split_once('=').ok_or("expected `name=weight`, e.g. crowd=0.5")?;
+    let (n, w) = s
+        .split_once('=')
+        .ok_or("expected `name=weight`, e.g. crowd=0.5")?;
     let w = w.trim().parse::<f64>().map_err(|e| format!("{w:?}: {e}"))?;
     Ok((n.trim().to_string(), w))
 }

@@ -17,7 +17,10 @@ pub fn run(a: DiagnoseArgs) -> Result<()> {
     let store = match &a.dataset {
         Some(ds) => match inspect::load(ds)? {
             Loaded::Store { store, .. } => Some(store),
-            Loaded::Prefs { .. } => bail!("--dataset must be a D4RL or robomimic file, {} is not", ds.display()),
+            Loaded::Prefs { .. } => bail!(
+                "--dataset must be a D4RL or robomimic file, {} is not",
+                ds.display()
+            ),
         },
         None => None,
     };
@@ -45,11 +48,12 @@ pub fn run(a: DiagnoseArgs) -> Result<()> {
 
 fn write_tables(set: &PreferenceSet, r: &Report, a: &DiagnoseArgs, out: &Path) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let put = |name: &str, df: polars::prelude::PolarsResult<polars::prelude::DataFrame>| -> Result<()> {
-        let mut df = df?;
-        frames::write(&mut df, &out.join(name))?;
-        Ok(())
-    };
+    let put =
+        |name: &str, df: polars::prelude::PolarsResult<polars::prelude::DataFrame>| -> Result<()> {
+            let mut df = df?;
+            frames::write(&mut df, &out.join(name))?;
+            Ok(())
+        };
     put("segments.parquet", tables::segments(r, a.mass))?;
     if let Some(t) = tables::trajectories(r, a.mass) {
         put("trajectories.parquet", t)?;
@@ -74,7 +78,14 @@ fn summary(set: &PreferenceSet, r: &Report, top: usize) -> String {
     let mut o = String::new();
     let w = &mut o;
     let s = &r.set;
-    let _ = writeln!(w, "{} votes on {} pairs by {} groups; rounds {}", s.votes, s.pairs, s.groups, s.rounds.len());
+    let _ = writeln!(
+        w,
+        "{} votes on {} pairs by {} groups; rounds {}",
+        s.votes,
+        s.pairs,
+        s.groups,
+        s.rounds.len()
+    );
     let _ = writeln!(
         w,
         "  Fleiss κ {}   Krippendorff α {}   tie rate {:.3}   flip rate {} ({} of {} multi-round pairs)",
@@ -86,7 +97,11 @@ fn summary(set: &PreferenceSet, r: &Report, top: usize) -> String {
         s.multi_round_pairs
     );
     let _ = writeln!(w, "\ngroups (agreement with the other groups' majority; Dawid–Skene reliability, {} EM iterations{}):", r.dawid_skene.iterations, if r.dawid_skene.converged { "" } else { ", not converged" });
-    let _ = writeln!(w, "  {:<22} {:>7} {:>8} {:>9} {:>10} {:>11}", "group", "votes", "ties", "compared", "agreement", "reliability");
+    let _ = writeln!(
+        w,
+        "  {:<22} {:>7} {:>8} {:>9} {:>10} {:>11}",
+        "group", "votes", "ties", "compared", "agreement", "reliability"
+    );
     for g in &r.groups {
         let _ = writeln!(
             w,
@@ -102,9 +117,22 @@ fn summary(set: &PreferenceSet, r: &Report, top: usize) -> String {
     match &r.trajectories {
         Some(t) => {
             let mut idx: Vec<usize> = (0..t.len()).collect();
-            idx.sort_by(|&a, &b| t[b].posterior.variance().total_cmp(&t[a].posterior.variance()).then(a.cmp(&b)));
-            let _ = writeln!(w, "\n{} most uncertain trajectories (highest posterior variance):", top.min(t.len()));
-            let _ = writeln!(w, "  {:>8} {:>8} {:>8} {:>7} {:>9} {:>10}", "episode", "α", "β", "mean", "variance", "return");
+            idx.sort_by(|&a, &b| {
+                t[b].posterior
+                    .variance()
+                    .total_cmp(&t[a].posterior.variance())
+                    .then(a.cmp(&b))
+            });
+            let _ = writeln!(
+                w,
+                "\n{} most uncertain trajectories (highest posterior variance):",
+                top.min(t.len())
+            );
+            let _ = writeln!(
+                w,
+                "  {:>8} {:>8} {:>8} {:>7} {:>9} {:>10}",
+                "episode", "α", "β", "mean", "variance", "return"
+            );
             for &i in idx.iter().take(top) {
                 let x = &t[i];
                 let _ = writeln!(
@@ -115,16 +143,28 @@ fn summary(set: &PreferenceSet, r: &Report, top: usize) -> String {
                     x.posterior.beta,
                     x.posterior.mean(),
                     x.posterior.variance(),
-                    x.ret.map(|v| format!("{v:.1}")).unwrap_or_else(|| "—".into())
+                    x.ret
+                        .map(|v| format!("{v:.1}"))
+                        .unwrap_or_else(|| "—".into())
                 );
             }
         }
         None => {
             let sg = &r.segments;
             let mut idx: Vec<usize> = (0..sg.len()).collect();
-            idx.sort_by(|&a, &b| sg[b].posterior.variance().total_cmp(&sg[a].posterior.variance()).then(a.cmp(&b)));
+            idx.sort_by(|&a, &b| {
+                sg[b]
+                    .posterior
+                    .variance()
+                    .total_cmp(&sg[a].posterior.variance())
+                    .then(a.cmp(&b))
+            });
             let _ = writeln!(w, "\n{} most uncertain segments (highest posterior variance; give --dataset for trajectories):", top.min(sg.len()));
-            let _ = writeln!(w, "  {:>10} {:>5} {:>7} {:>7} {:>7} {:>9}", "start", "len", "α", "β", "mean", "variance");
+            let _ = writeln!(
+                w,
+                "  {:>10} {:>5} {:>7} {:>7} {:>7} {:>9}",
+                "start", "len", "α", "β", "mean", "variance"
+            );
             for &i in idx.iter().take(top) {
                 let x = &sg[i];
                 let _ = writeln!(
@@ -140,8 +180,15 @@ fn summary(set: &PreferenceSet, r: &Report, top: usize) -> String {
             }
         }
     }
-    let _ = writeln!(w, "\ntop suspects (a group's label against the other groups' posterior):");
-    let _ = writeln!(w, "  {:>6} {:>10} {:>10} {:<22} {:>7} {:>10} {:>14}", "pair", "a_start", "b_start", "group", "label", "others", "contradiction");
+    let _ = writeln!(
+        w,
+        "\ntop suspects (a group's label against the other groups' posterior):"
+    );
+    let _ = writeln!(
+        w,
+        "  {:>6} {:>10} {:>10} {:<22} {:>7} {:>10} {:>14}",
+        "pair", "a_start", "b_start", "group", "label", "others", "contradiction"
+    );
     for x in r.suspects.iter().take(top) {
         let (a, b) = set.pair_segments(x.pair);
         let _ = writeln!(
@@ -157,7 +204,10 @@ fn summary(set: &PreferenceSet, r: &Report, top: usize) -> String {
         );
     }
     if r.suspects.is_empty() {
-        let _ = writeln!(w, "  none (suspects need at least two groups voting on the same pair)");
+        let _ = writeln!(
+            w,
+            "  none (suspects need at least two groups voting on the same pair)"
+        );
     }
     o
 }

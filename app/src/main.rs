@@ -12,9 +12,9 @@ use anyhow::{bail, Result};
 use clap::Parser;
 
 use cli::{Cli, Command, Table};
+use uapa_core::frames;
 use uapa_core::inspect::{self, Loaded};
 use uapa_core::io::labels;
-use uapa_core::frames;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -105,7 +105,9 @@ fn run(cli: Cli) -> Result<()> {
             append,
         } => {
             if group.is_some() && inputs.len() > 1 {
-                bail!("--group names one group; with several inputs each is named after its format");
+                bail!(
+                    "--group names one group; with several inputs each is named after its format"
+                );
             }
             let mut all = inputs.clone();
             if append && out.exists() {

@@ -15,15 +15,28 @@ use uapa_core::prefs::{Group, GroupKind, IndexSpace, PreferenceSet, Segment, Vot
 fn synthetic(pairs: u64, groups: u16) -> PreferenceSet {
     let mut s = PreferenceSet::new(None, IndexSpace::Raw);
     for g in 0..groups {
-        s.add_group(Group { name: format!("g{g}"), kind: GroupKind::Simulated, sources: vec![], note: String::new() })
-            .unwrap();
+        s.add_group(Group {
+            name: format!("g{g}"),
+            kind: GroupKind::Simulated,
+            sources: vec![],
+            note: String::new(),
+        })
+        .unwrap();
     }
     let mut x: u64 = 42;
     for p in 0..pairs {
-        let a = Segment { start: 2 * p * 50, len: 50 };
-        let b = Segment { start: (2 * p + 1) * 50, len: 50 };
+        let a = Segment {
+            start: 2 * p * 50,
+            len: 50,
+        };
+        let b = Segment {
+            start: (2 * p + 1) * 50,
+            len: 50,
+        };
         for g in 0..groups {
-            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             let vote = match (x >> 33) % 10 {
                 0..=5 => Vote::First,
                 6..=8 => Vote::Second,
@@ -51,7 +64,14 @@ fn bench(c: &mut Criterion) {
     });
     let mid = synthetic(100_000, 4);
     g.bench_function("diagnose_all_100k_pairs_x4_groups", |b| {
-        b.iter(|| black_box(diagnose(&mid, None, &Options::default()).unwrap().set.fleiss_kappa))
+        b.iter(|| {
+            black_box(
+                diagnose(&mid, None, &Options::default())
+                    .unwrap()
+                    .set
+                    .fleiss_kappa,
+            )
+        })
     });
     g.finish();
 }

@@ -545,4 +545,19 @@ fn real_crowd_versus_scripted_teacher() {
     // Leave-one-group-out with one other group: every decisive disagreement is a suspect.
     let strong = r.suspects.iter().filter(|s| s.contradiction > 0.5).count();
     assert_eq!(strong, 2 * (1647 - 1064));
+
+    // Preference-Transformer labels of the same task: length-100 segments at other starts,
+    // so no pair coincides with Uni-RLHF's (checked independently in Python too).
+    let pt_dir = fx.join("preference_transformer/human_label/hopper-medium-replay-v2");
+    let Detected::Labels(f) = inspect::detect(&pt_dir).unwrap() else {
+        panic!()
+    };
+    let pt = labels::import(&f, &Default::default()).unwrap();
+    assert_eq!(set.merge(&pt).unwrap(), 0);
+    let r = diagnose(&set, None, &Options::default()).unwrap();
+    assert_eq!(r.groups.len(), 3);
+    assert_eq!(r.groups[2].name, "pt-human");
+    assert_eq!(r.groups[2].compared, 0);
+    assert_eq!(r.groups[2].agreement, None);
+    assert_eq!(r.set.pairs, 2500);
 }

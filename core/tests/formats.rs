@@ -683,3 +683,95 @@ fn prefset_with_dangling_reference_is_refused() {
     let e = PreferenceSet::load(&f).unwrap_err();
     assert!(e.to_string().contains("pairs[0]"), "{e}");
 }
+
+#[test]
+fn d4rl_infos_and_metadata_round_trip() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("meta.hdf5");
+    let mut store = common::synthetic_store(&[3, 2], 2, 1, "timeout");
+    let n = store.len();
+    store.states = Some(Matrix::new(n, 5, (0..n * 5).map(|x| x as f64 * 0.5).collect()).unwrap());
+    store.metadata.insert("algorithm".into(), "SAC".into());
+    store
+        .metadata
+        .insert("policy/name".into(), "behaviour-42".into());
+    d4rl::write(
+        &p,
+        &store,
+        &WriteOptions {
+            qpos_dim: Some(3),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let got = d4rl::read(&p, &Default::default()).unwrap();
+    assert_eq!(got.states, store.states);
+    assert_eq!(got.metadata["uapa/state_layout"], "qpos[3] ++ qvel[2]");
+    assert_eq!(got.metadata["metadata/algorithm"], "SAC");
+    assert_eq!(got.metadata["metadata/policy.name"], "behaviour-42");
+    assert_eq!(got.metadata["infos"], "qpos,qvel");
+}
+
+#[test]
+fn robomimic_bad_inputs() {
+    let dir = tempfile::tempdir().unwrap();
+    // No data group at all.
+    let p = dir.path().join("nodata.hdf5");
+    let f = hdf5::File::create(&p).unwrap();
+    f.create_group("something").unwrap();
+    f.close().unwrap();
+    let e = robomimic::read(&p, &Default::default()).unwrap_err();
+    assert!(
+        matches!(&e, ReadError::MissingKey { key, .. } if key == "data"),
+        "{e}"
+    );
+    // num_samples disagreeing with the actions.
+    let p = dir.path().join("ns.hdf5");
+    let f = hdf5::File::create(&p).unwrap();
+    let g = f
+        .create_group("data")
+        .unwrap()
+        .create_group("demo_0")
+        .unwrap();
+    g.new_attr::<u64>()
+        .create("num_samples")
+        .unwrap()
+        .write_scalar(&7u64)
+        .unwrap();
+    g.new_dataset_builder()
+        .with_data(ndarray::ArrayView2::from_shape((3, 2), &[0f64; 6]).unwrap())
+        .create("actions")
+        .unwrap();
+    f.close().unwrap();
+    let e = robomimic::read(&p, &Default::default()).unwrap_err();
+    assert!(
+        e.to_string().contains("data/demo_0@num_samples") && e.to_string().contains("says 7"),
+        "{e}"
+    );
+    // An unknown filter key lists the ones present.
+    let store = common::synthetic_store(&[3, 3], 2, 2, "terminal");
+    let p = dir.path().join("mask.hdf5");
+    let mut masks = BTreeMap::new();
+    masks.insert("train".to_string(), vec!["demo_0".to_string()]);
+    robomimic::write(
+        &p,
+        &store,
+        &robomimic::WriteOptions {
+            masks,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let e = robomimic::read(
+        &p,
+        &robomimic::ReadOptions {
+            filter_key: Some("valid".into()),
+            ..Default::default()
+        },
+    )
+    .unwrap_err();
+    assert!(
+        matches!(&e, ReadError::MissingKey { key, found: Some(f), .. } if key == "mask/valid" && f == "train"),
+        "{e}"
+    );
+}

@@ -241,8 +241,10 @@ fn bad_paths_fail_with_a_message_not_a_panic() {
 fn diagnose_prints_summary_and_writes_tables() {
     let Some(fx) = fixtures() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let crowd = fx.join("clean_offline_rlhf/crowdsource_human_labels/hopper-medium-replay-v2_human_labels");
-    let scripted = fx.join("clean_offline_rlhf/generated_fake_labels/hopper-medium-replay-v2_fake_labels");
+    let crowd =
+        fx.join("clean_offline_rlhf/crowdsource_human_labels/hopper-medium-replay-v2_human_labels");
+    let scripted =
+        fx.join("clean_offline_rlhf/generated_fake_labels/hopper-medium-replay-v2_fake_labels");
     let out = dir.path().join("diag");
     let o = run(&[
         "diagnose",
@@ -255,23 +257,45 @@ fn diagnose_prints_summary_and_writes_tables() {
     ]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     let t = text(&o.stdout);
-    assert!(t.contains("Fleiss κ 0.2227") && t.contains("Krippendorff α 0.2229"), "{t}");
-    assert!(t.contains("top suspects") && t.contains("most uncertain segments"), "{t}");
-    for f in ["segments", "pairs", "groups", "rounds", "suspects", "queries"] {
+    assert!(
+        t.contains("Fleiss κ 0.2227") && t.contains("Krippendorff α 0.2229"),
+        "{t}"
+    );
+    assert!(
+        t.contains("top suspects") && t.contains("most uncertain segments"),
+        "{t}"
+    );
+    for f in [
+        "segments", "pairs", "groups", "rounds", "suspects", "queries",
+    ] {
         let b = std::fs::read(out.join(format!("{f}.parquet"))).unwrap();
         assert!(b.starts_with(b"PAR1"), "{f}.parquet");
     }
     let csv = std::fs::read_to_string(out.join("suspects.csv")).unwrap();
-    assert!(csv.starts_with("rank,pair,a_start,b_start,len,group,label,"), "{}", &csv[..80]);
+    assert!(
+        csv.starts_with("rank,pair,a_start,b_start,len,group,label,"),
+        "{}",
+        &csv[..80]
+    );
     // Every decisive disagreement (1647 − 1064 pairs) gives one suspect per group.
-    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(v["set"]["votes"], 4000);
     assert_eq!(v["groups"][0]["compared"], 1647);
     assert!(v["dawid_skene"]["converged"].as_bool().unwrap());
 
-    let o = run(&["diagnose", crowd.to_str().unwrap(), "--group-weight", "nobody=2"]);
+    let o = run(&[
+        "diagnose",
+        crowd.to_str().unwrap(),
+        "--group-weight",
+        "nobody=2",
+    ]);
     assert_eq!(o.status.code(), Some(1));
-    assert!(text(&o.stderr).contains("no group named `nobody`"), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stderr).contains("no group named `nobody`"),
+        "{}",
+        text(&o.stderr)
+    );
 }
 
 /// Regression: `uapa … | head` used to panic in `println!` once the reader went away.
@@ -280,7 +304,8 @@ fn closed_stdout_pipe_ends_quietly() {
     use std::io::Read;
     use std::process::Stdio;
     let Some(fx) = fixtures() else { return };
-    let crowd = fx.join("clean_offline_rlhf/crowdsource_human_labels/hopper-medium-replay-v2_human_labels");
+    let crowd =
+        fx.join("clean_offline_rlhf/crowdsource_human_labels/hopper-medium-replay-v2_human_labels");
     // --top 3000 prints ~160 KB, more than a pipe buffer holds.
     let mut child = uapa()
         .args(["diagnose", crowd.to_str().unwrap(), "--top", "3000"])

@@ -4,8 +4,8 @@
 //! are groups, and each group has a 3 × 3 confusion matrix. Procedure (fixed, so results are
 //! reproducible): item posteriors start from the pooled vote shares; each iteration runs an
 //! M-step (class priors = mean posteriors; confusion rows = 0.01 + Σ posterior · counts,
-//! normalised) then an E-step; it stops when the log-likelihood gains less than `tol`, or
-//! after `max_iter` iterations. A group's reliability is Σ_k prior_k · confusion_kk, the
+//! normalised) then an E-step; it stops when the log-likelihood gains less than
+//! `tol · max(|ll|, 1)`, or after `max_iter` iterations. A group's reliability is Σ_k prior_k · confusion_kk, the
 //! chance its vote matches the true class.
 
 use serde::Serialize;
@@ -62,16 +62,30 @@ pub fn dawid_skene_counts(counts: &[Vec<[f64; 3]>], tol: f64, max_iter: usize) -
         for k in 0..3 {
             prior[k] = t.iter().map(|x| x[k]).sum::<f64>() / ni as f64;
         }
-        for (g, cg) in conf.iter_mut().enumerate() {
-            for (tr, row) in cg.iter_mut().enumerate() {
-                for (o, cell) in row.iter_mut().enumerate() {
-                    *cell = SMOOTHING + (0..ni).map(|i| t[i][tr] * counts[i][g][o]).sum::<f64>();
+        // M-step, one sparse pass over the counts.
+        for cg in conf.iter_mut() {
+            *cg = [[SMOOTHING; 3]; 3];
+        }
+        for (i, ci) in counts.iter().enumerate() {
+            for (g, cgi) in ci.iter().enumerate() {
+                for (o, &n) in cgi.iter().enumerate() {
+                    if n > 0.0 {
+                        for tr in 0..3 {
+                            conf[g][tr][o] += t[i][tr] * n;
+                        }
+                    }
                 }
+            }
+        }
+        for cg in conf.iter_mut() {
+            for row in cg.iter_mut() {
                 let z: f64 = row.iter().sum();
                 row.iter_mut().for_each(|x| *x /= z);
             }
         }
         ll = 0.0;
+        let log_conf: Vec<[[f64; 3]; 3]> =
+            conf.iter().map(|c| c.map(|row| row.map(f64::ln))).collect();
         for i in 0..ni {
             let mut logs = [0.0; 3];
             for (tr, l) in logs.iter_mut().enumerate() {
@@ -84,7 +98,7 @@ pub fn dawid_skene_counts(counts: &[Vec<[f64; 3]>], tol: f64, max_iter: usize) -
                     for o in 0..3 {
                         let n = counts[i][g][o];
                         if n > 0.0 {
-                            *l += n * conf[g][tr][o].ln();
+                            *l += n * log_conf[g][tr][o];
                         }
                     }
                 }
@@ -96,7 +110,8 @@ pub fn dawid_skene_counts(counts: &[Vec<[f64; 3]>], tol: f64, max_iter: usize) -
                 t[i][tr] = (logs[tr] - mx).exp() / z;
             }
         }
-        if ll - last < tol {
+        // Relative tolerance: the log-likelihood grows with the number of votes.
+        if ll - last < tol * ll.abs().max(1.0) {
             converged = true;
             break;
         }

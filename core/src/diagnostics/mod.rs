@@ -31,10 +31,11 @@ use serde::Serialize;
 use crate::prefs::PreferenceSet;
 use crate::store::TrajectoryStore;
 
-/// Dawid–Skene stopping rule used by [`diagnose`].
-pub const DS_TOL: f64 = 1e-8;
-/// Dawid–Skene iteration cap used by [`diagnose`].
-pub const DS_MAX_ITER: usize = 500;
+/// Dawid–Skene stopping rule used by [`diagnose`] (relative log-likelihood gain).
+pub const DS_TOL: f64 = 1e-7;
+/// Dawid–Skene iteration cap used by [`diagnose`]; EM creeps on nearly flat likelihoods
+/// (e.g. random votes), and the report says when the cap was hit.
+pub const DS_MAX_ITER: usize = 200;
 
 /// All diagnostics of one preference set.
 #[derive(Debug, Clone, Serialize)]

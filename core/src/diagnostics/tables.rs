@@ -369,3 +369,53 @@ pub fn queries(set: &PreferenceSet, r: &Report) -> PolarsResult<DataFrame> {
         ],
     )
 }
+
+/// Reliability bins: `lo, hi, count, mean_prediction, mean_outcome`.
+pub fn calibration(c: &super::calibration::Calibration) -> PolarsResult<DataFrame> {
+    let b = &c.bins;
+    DataFrame::new(
+        b.len(),
+        vec![
+            Column::new("lo".into(), b.iter().map(|x| x.lo).collect::<Vec<_>>()),
+            Column::new("hi".into(), b.iter().map(|x| x.hi).collect::<Vec<_>>()),
+            Column::new(
+                "count".into(),
+                b.iter().map(|x| x.count as u64).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "mean_prediction".into(),
+                b.iter().map(|x| x.mean_prediction).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "mean_outcome".into(),
+                b.iter().map(|x| x.mean_outcome).collect::<Vec<_>>(),
+            ),
+        ],
+    )
+}
+
+/// Regret margins: `pair, margin, majority, agrees, return_gap`.
+pub fn margins(m: &[super::margins::Margin]) -> PolarsResult<DataFrame> {
+    DataFrame::new(
+        m.len(),
+        vec![
+            Column::new("pair".into(), m.iter().map(|x| x.pair).collect::<Vec<_>>()),
+            Column::new(
+                "margin".into(),
+                m.iter().map(|x| x.margin).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "majority".into(),
+                m.iter().map(|x| x.majority.as_str()).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "agrees".into(),
+                m.iter().map(|x| x.agrees).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "return_gap".into(),
+                m.iter().map(|x| x.return_gap).collect::<Vec<_>>(),
+            ),
+        ],
+    )
+}

@@ -233,6 +233,9 @@ pub struct WriteOptions {
     pub next_observations: bool,
     /// Omit `timeouts` (as some v0 files do).
     pub omit_timeouts: bool,
+    /// Split `store.states` into `infos/qpos` (this many columns) and `infos/qvel` (the
+    /// rest), as D4RL stores MuJoCo states; without it states go to `infos/states`.
+    pub qpos_dim: Option<usize>,
 }
 
 /// Element type used for flag columns by [`write`].
@@ -284,7 +287,28 @@ fn write_to(path: &Path, s: &TrajectoryStore, o: &WriteOptions) -> ReadResult<()
     }
     if let Some(states) = &s.states {
         let infos = f.create_group("infos").map_err(e("infos"))?;
-        write_f64(&infos, "states", states).map_err(e("infos/states"))?;
+        match o.qpos_dim {
+            Some(nq) if nq <= states.cols => {
+                let split = |from: usize, to: usize| {
+                    let mut d = Vec::with_capacity(states.rows * (to - from));
+                    for r in 0..states.rows {
+                        d.extend_from_slice(&states.row(r)[from..to]);
+                    }
+                    Matrix::new(states.rows, to - from, d).expect("shape")
+                };
+                write_f64(&infos, "qpos", &split(0, nq)).map_err(e("infos/qpos"))?;
+                write_f64(&infos, "qvel", &split(nq, states.cols)).map_err(e("infos/qvel"))?;
+            }
+            Some(nq) => {
+                return Err(ReadError::Value {
+                    path: path.to_path_buf(),
+                    key: "infos/qpos".into(),
+                    detail: format!("qpos_dim {nq} exceeds the state width {}", states.cols),
+                    hint: "this is a bug in the caller".into(),
+                })
+            }
+            None => write_f64(&infos, "states", states).map_err(e("infos/states"))?,
+        }
     }
     if !s.metadata.is_empty() {
         let g = f.create_group("metadata").map_err(e("metadata"))?;

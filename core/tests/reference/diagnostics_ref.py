@@ -149,7 +149,7 @@ def dawid_skene(counts, k, smooth=0.01, tol=1e-10, max_iter=1000):
     Initialise item posteriors from pooled vote shares, then alternate M and E steps.
     M: priors = mean posterior; confusion[g][true][obs] = (smooth + sum_i T_i[true] n_igobs)
        normalised over obs. E: T_i ∝ prior * prod_g prod_obs conf^n. Stop when the
-       log-likelihood improves by less than tol.
+       log-likelihood improves by less than tol * max(|ll|, 1).
     """
     n_items = len(counts)
     n_groups = len(counts[0])
@@ -184,7 +184,7 @@ def dawid_skene(counts, k, smooth=0.01, tol=1e-10, max_iter=1000):
             z = sum(math.exp(v - mx) for v in logs)
             ll += mx + math.log(z)
             T[i] = [math.exp(v - mx) / z for v in logs]
-        if ll - last < tol:
+        if ll - last < tol * max(abs(ll), 1.0):
             break
         last = ll
     acc = [sum(prior[t] * conf[g][t][t] for t in range(k)) for g in range(n_groups)]

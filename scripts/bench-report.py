@@ -1,0 +1,63 @@
+#!/usr/bin/env python3
+"""Writes reports/bench.md from criterion's results in target/criterion/.
+
+Median, p10 and p90 of the per-iteration time over criterion's samples, plus the machine.
+Standard library only."""
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+root = Path(__file__).resolve().parent.parent
+crit = Path(os.environ.get("CARGO_TARGET_DIR", root / "target")) / "criterion"
+out = root / "reports" / "bench.md"
+
+
+def fmt(s):
+    for unit, f in (("s", 1.0), ("ms", 1e-3), ("µs", 1e-6), ("ns", 1e-9)):
+        if s >= f:
+            return f"{s / f:.3g} {unit}"
+    return f"{s:.3g} s"
+
+
+def quantile(xs, q):
+    xs = sorted(xs)
+    k = (len(xs) - 1) * q
+    lo, hi = int(k), min(int(k) + 1, len(xs) - 1)
+    return xs[lo] + (xs[hi] - xs[lo]) * (k - lo)
+
+
+rows = []
+for sample in sorted(crit.glob("*/*/new/sample.json")):
+    d = json.loads(sample.read_text())
+    per = [t / i * 1e-9 for t, i in zip(d["times"], d["iters"])]
+    group, name = sample.parts[-4], sample.parts[-3]
+    rows.append((f"{group}/{name}", statistics.median(per), quantile(per, 0.1), quantile(per, 0.9), len(per)))
+
+cpu = "unknown"
+try:
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("model name"):
+            cpu = line.split(":", 1)[1].strip()
+            break
+except OSError:
+    pass
+rustc = subprocess.run(["rustc", "--version"], capture_output=True, text=True).stdout.strip()
+lines = [
+    "# uapa benchmarks",
+    "",
+    f"Machine: {cpu}, {os.cpu_count()} logical cores, {platform.system()} {platform.release()}; {rustc}.",
+    "Profile: `bench` (uapa crates, statrs and criterion at opt-level 3; other dependencies unoptimised).",
+    "",
+    "| benchmark | median | p10 | p90 | samples |",
+    "|---|---|---|---|---|",
+]
+lines += [f"| `{n}` | {fmt(m)} | {fmt(a)} | {fmt(b)} | {k} |" for n, m, a, b, k in rows]
+out.parent.mkdir(exist_ok=True)
+out.write_text("\n".join(lines) + "\n")
+print(out.read_text())
+if not rows:
+    sys.exit("no criterion results found: run `cargo bench` first")
