@@ -122,44 +122,50 @@ pub fn pairs(set: &PreferenceSet) -> PolarsResult<DataFrame> {
 /// One row per tally: `pair, group, round, first, second, tie, a_start, b_start, len`.
 pub fn votes(set: &PreferenceSet) -> PolarsResult<DataFrame> {
     let v = &set.votes;
-    let segs: Vec<_> = v.iter().map(|x| set.pair_segments(x.pair)).collect();
-    DataFrame::new(
-        v.len(),
-        vec![
-            Column::new("pair".into(), v.iter().map(|x| x.pair).collect::<Vec<_>>()),
-            Column::new(
-                "group".into(),
-                v.iter()
-                    .map(|x| set.groups[x.group as usize].name.as_str())
-                    .collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "round".into(),
-                v.iter().map(|x| x.round as u32).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "first".into(),
-                v.iter().map(|x| x.first).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "second".into(),
-                v.iter().map(|x| x.second).collect::<Vec<_>>(),
-            ),
-            Column::new("tie".into(), v.iter().map(|x| x.tie).collect::<Vec<_>>()),
-            Column::new(
-                "a_start".into(),
-                segs.iter().map(|s| s.0.start).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "b_start".into(),
-                segs.iter().map(|s| s.1.start).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "len".into(),
-                segs.iter().map(|s| s.0.len).collect::<Vec<_>>(),
-            ),
-        ],
-    )
+    let mut cols = vec![
+        Column::new("pair".into(), v.iter().map(|x| x.pair).collect::<Vec<_>>()),
+        Column::new(
+            "group".into(),
+            v.iter()
+                .map(|x| set.groups[x.group as usize].name.as_str())
+                .collect::<Vec<_>>(),
+        ),
+        Column::new(
+            "round".into(),
+            v.iter().map(|x| x.round as u32).collect::<Vec<_>>(),
+        ),
+        Column::new(
+            "first".into(),
+            v.iter().map(|x| x.first).collect::<Vec<_>>(),
+        ),
+        Column::new(
+            "second".into(),
+            v.iter().map(|x| x.second).collect::<Vec<_>>(),
+        ),
+        Column::new("tie".into(), v.iter().map(|x| x.tie).collect::<Vec<_>>()),
+    ];
+    cols.extend(pair_segment_columns(set, v.iter().map(|x| x.pair)));
+    DataFrame::new(v.len(), cols)
+}
+
+/// `a_start, b_start, len` of the given pairs (`len` is the first segment's; the label
+/// files give both segments one length).
+pub fn pair_segment_columns(set: &PreferenceSet, pairs: impl Iterator<Item = u32>) -> Vec<Column> {
+    let segs: Vec<_> = pairs.map(|p| set.pair_segments(p)).collect();
+    vec![
+        Column::new(
+            "a_start".into(),
+            segs.iter().map(|s| s.0.start).collect::<Vec<_>>(),
+        ),
+        Column::new(
+            "b_start".into(),
+            segs.iter().map(|s| s.1.start).collect::<Vec<_>>(),
+        ),
+        Column::new(
+            "len".into(),
+            segs.iter().map(|s| s.0.len).collect::<Vec<_>>(),
+        ),
+    ]
 }
 
 /// Table file formats [`write`] can produce.

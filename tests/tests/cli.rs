@@ -42,6 +42,14 @@ fn fixtures() -> Option<PathBuf> {
     }
 }
 
+/// The Uni-RLHF crowd and scripted label folders of hopper-medium-replay-v2.
+fn hopper_labels(fx: &std::path::Path) -> (PathBuf, PathBuf) {
+    (
+        fx.join("clean_offline_rlhf/crowdsource_human_labels/hopper-medium-replay-v2_human_labels"),
+        fx.join("clean_offline_rlhf/generated_fake_labels/hopper-medium-replay-v2_fake_labels"),
+    )
+}
+
 fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
 }
@@ -65,8 +73,7 @@ fn help_teaches_with_examples() {
 #[test]
 fn inspect_json_reports_real_crowd_label_counts() {
     let Some(fx) = fixtures() else { return };
-    let p =
-        fx.join("clean_offline_rlhf/crowdsource_human_labels/hopper-medium-replay-v2_human_labels");
+    let (p, _) = hopper_labels(&fx);
     let o = run(&["inspect", p.to_str().unwrap(), "--json"]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
@@ -98,10 +105,7 @@ fn inspect_text_summarises_robosuite_demos() {
 fn import_merges_groups_and_export_writes_tables() {
     let Some(fx) = fixtures() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let crowd =
-        fx.join("clean_offline_rlhf/crowdsource_human_labels/hopper-medium-replay-v2_human_labels");
-    let scripted =
-        fx.join("clean_offline_rlhf/generated_fake_labels/hopper-medium-replay-v2_fake_labels");
+    let (crowd, scripted) = hopper_labels(&fx);
     let set = dir.path().join("h.prefs.json");
     let o = run(&[
         "import",
@@ -241,10 +245,7 @@ fn bad_paths_fail_with_a_message_not_a_panic() {
 fn diagnose_prints_summary_and_writes_tables() {
     let Some(fx) = fixtures() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let crowd =
-        fx.join("clean_offline_rlhf/crowdsource_human_labels/hopper-medium-replay-v2_human_labels");
-    let scripted =
-        fx.join("clean_offline_rlhf/generated_fake_labels/hopper-medium-replay-v2_fake_labels");
+    let (crowd, scripted) = hopper_labels(&fx);
     let out = dir.path().join("diag");
     let o = run(&[
         "diagnose",
@@ -304,8 +305,7 @@ fn closed_stdout_pipe_ends_quietly() {
     use std::io::Read;
     use std::process::Stdio;
     let Some(fx) = fixtures() else { return };
-    let crowd =
-        fx.join("clean_offline_rlhf/crowdsource_human_labels/hopper-medium-replay-v2_human_labels");
+    let (crowd, _) = hopper_labels(&fx);
     // --top 3000 prints ~160 KB, more than a pipe buffer holds.
     let mut child = uapa()
         .args(["diagnose", crowd.to_str().unwrap(), "--top", "3000"])

@@ -5,7 +5,18 @@ use polars::prelude::*;
 
 use super::beta::BetaPosterior;
 use super::Report;
+use crate::frames::pair_segment_columns;
 use crate::prefs::PreferenceSet;
+
+/// `rank, pair, a_start, b_start, len` for a ranked list of pairs.
+fn ranked_pair_columns(set: &PreferenceSet, pairs: &[u32]) -> Vec<Column> {
+    let mut cols = vec![
+        Column::new("rank".into(), (1..=pairs.len() as u32).collect::<Vec<_>>()),
+        Column::new("pair".into(), pairs.to_vec()),
+    ];
+    cols.extend(pair_segment_columns(set, pairs.iter().copied()));
+    cols
+}
 
 fn posterior_columns(ps: &[BetaPosterior], mass: f64) -> Vec<Column> {
     let et: Vec<(f64, f64)> = ps.iter().map(|p| p.equal_tailed(mass)).collect();
@@ -94,27 +105,18 @@ pub fn trajectories(r: &Report, mass: f64) -> Option<PolarsResult<DataFrame>> {
 /// `p_strength` = P(φ_a > φ_b) from the segment posteriors when `strength` is set.
 pub fn pairs(set: &PreferenceSet, r: &Report, strength: bool) -> PolarsResult<DataFrame> {
     let p = &r.pairs;
-    let segs: Vec<_> = p.iter().map(|x| set.pair_segments(x.pair)).collect();
     let names = |ids: &[u16]| {
         ids.iter()
             .map(|&g| set.groups[g as usize].name.as_str())
             .collect::<Vec<_>>()
             .join(",")
     };
-    let mut cols = vec![
-        Column::new("pair".into(), p.iter().map(|x| x.pair).collect::<Vec<_>>()),
-        Column::new(
-            "a_start".into(),
-            segs.iter().map(|s| s.0.start).collect::<Vec<_>>(),
-        ),
-        Column::new(
-            "b_start".into(),
-            segs.iter().map(|s| s.1.start).collect::<Vec<_>>(),
-        ),
-        Column::new(
-            "len".into(),
-            segs.iter().map(|s| s.0.len).collect::<Vec<_>>(),
-        ),
+    let mut cols = vec![Column::new(
+        "pair".into(),
+        p.iter().map(|x| x.pair).collect::<Vec<_>>(),
+    )];
+    cols.extend(pair_segment_columns(set, p.iter().map(|x| x.pair)));
+    cols.extend([
         Column::new(
             "first".into(),
             p.iter().map(|x| x.first).collect::<Vec<_>>(),
@@ -164,7 +166,7 @@ pub fn pairs(set: &PreferenceSet, r: &Report, strength: bool) -> PolarsResult<Da
             "flipped".into(),
             p.iter().map(|x| x.flipped).collect::<Vec<_>>(),
         ),
-    ];
+    ]);
     if strength {
         let v: Vec<f64> = p
             .iter()
@@ -285,89 +287,59 @@ pub fn rounds(r: &Report) -> PolarsResult<DataFrame> {
 /// votes_second, others_first, others_second, contradiction, surprisal`.
 pub fn suspects(set: &PreferenceSet, r: &Report) -> PolarsResult<DataFrame> {
     let s = &r.suspects;
-    let segs: Vec<_> = s.iter().map(|x| set.pair_segments(x.pair)).collect();
-    DataFrame::new(
-        s.len(),
-        vec![
-            Column::new("rank".into(), (1..=s.len() as u32).collect::<Vec<_>>()),
-            Column::new("pair".into(), s.iter().map(|x| x.pair).collect::<Vec<_>>()),
-            Column::new(
-                "a_start".into(),
-                segs.iter().map(|x| x.0.start).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "b_start".into(),
-                segs.iter().map(|x| x.1.start).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "len".into(),
-                segs.iter().map(|x| x.0.len).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "group".into(),
-                s.iter().map(|x| x.group_name.as_str()).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "label".into(),
-                s.iter().map(|x| x.label.as_str()).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "votes_first".into(),
-                s.iter().map(|x| x.votes.0).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "votes_second".into(),
-                s.iter().map(|x| x.votes.1).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "others_first".into(),
-                s.iter().map(|x| x.others.0).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "others_second".into(),
-                s.iter().map(|x| x.others.1).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "contradiction".into(),
-                s.iter().map(|x| x.contradiction).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "surprisal".into(),
-                s.iter().map(|x| x.surprisal).collect::<Vec<_>>(),
-            ),
-        ],
-    )
+    let ids: Vec<u32> = s.iter().map(|x| x.pair).collect();
+    let mut cols = ranked_pair_columns(set, &ids);
+    cols.extend([
+        Column::new(
+            "group".into(),
+            s.iter().map(|x| x.group_name.as_str()).collect::<Vec<_>>(),
+        ),
+        Column::new(
+            "label".into(),
+            s.iter().map(|x| x.label.as_str()).collect::<Vec<_>>(),
+        ),
+        Column::new(
+            "votes_first".into(),
+            s.iter().map(|x| x.votes.0).collect::<Vec<_>>(),
+        ),
+        Column::new(
+            "votes_second".into(),
+            s.iter().map(|x| x.votes.1).collect::<Vec<_>>(),
+        ),
+        Column::new(
+            "others_first".into(),
+            s.iter().map(|x| x.others.0).collect::<Vec<_>>(),
+        ),
+        Column::new(
+            "others_second".into(),
+            s.iter().map(|x| x.others.1).collect::<Vec<_>>(),
+        ),
+        Column::new(
+            "contradiction".into(),
+            s.iter().map(|x| x.contradiction).collect::<Vec<_>>(),
+        ),
+        Column::new(
+            "surprisal".into(),
+            s.iter().map(|x| x.surprisal).collect::<Vec<_>>(),
+        ),
+    ]);
+    DataFrame::new(s.len(), cols)
 }
 
 /// Suggested queries, ranked: `rank, pair, a_start, b_start, len, eig, variance, mean`.
 pub fn queries(set: &PreferenceSet, r: &Report) -> PolarsResult<DataFrame> {
     let q = &r.queries;
-    let segs: Vec<_> = q.iter().map(|x| set.pair_segments(x.pair)).collect();
-    DataFrame::new(
-        q.len(),
-        vec![
-            Column::new("rank".into(), (1..=q.len() as u32).collect::<Vec<_>>()),
-            Column::new("pair".into(), q.iter().map(|x| x.pair).collect::<Vec<_>>()),
-            Column::new(
-                "a_start".into(),
-                segs.iter().map(|x| x.0.start).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "b_start".into(),
-                segs.iter().map(|x| x.1.start).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "len".into(),
-                segs.iter().map(|x| x.0.len).collect::<Vec<_>>(),
-            ),
-            Column::new("eig".into(), q.iter().map(|x| x.eig).collect::<Vec<_>>()),
-            Column::new(
-                "variance".into(),
-                q.iter().map(|x| x.variance).collect::<Vec<_>>(),
-            ),
-            Column::new("mean".into(), q.iter().map(|x| x.mean).collect::<Vec<_>>()),
-        ],
-    )
+    let ids: Vec<u32> = q.iter().map(|x| x.pair).collect();
+    let mut cols = ranked_pair_columns(set, &ids);
+    cols.extend([
+        Column::new("eig".into(), q.iter().map(|x| x.eig).collect::<Vec<_>>()),
+        Column::new(
+            "variance".into(),
+            q.iter().map(|x| x.variance).collect::<Vec<_>>(),
+        ),
+        Column::new("mean".into(), q.iter().map(|x| x.mean).collect::<Vec<_>>()),
+    ]);
+    DataFrame::new(q.len(), cols)
 }
 
 /// Reliability bins: `lo, hi, count, mean_prediction, mean_outcome`.
