@@ -17,6 +17,9 @@ const MAX_STACK: usize = 1 << 16;
 const MAX_MEMO: usize = 1 << 20;
 /// Largest array (bytes) this reader will build: labels and indices are a few hundred KiB.
 const MAX_ARRAY_BYTES: usize = 1 << 30;
+/// Budget for values copied by memo and DUP opcodes (in nodes + bytes/64): a few MEMOIZEs of
+/// a growing list would otherwise cost quadratic time on a hostile file.
+const MAX_COPY_WORK: usize = 1 << 22;
 
 /// Why a pickle could not be read.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -355,6 +358,8 @@ struct Machine<'a> {
     stack: Vec<Value>,
     marks: Vec<usize>,
     memo: HashMap<u32, Value>,
+    /// Copy work spent so far, against [`MAX_COPY_WORK`].
+    work: usize,
 }
 
 /// Reads one pickled object from `bytes`, refusing anything outside the allow-list.
@@ -366,6 +371,7 @@ pub fn read(bytes: &[u8]) -> Result<Value, PickleError> {
         stack: Vec::new(),
         marks: Vec::new(),
         memo: HashMap::new(),
+        work: 0,
     }
     .run()
 }
@@ -458,21 +464,38 @@ impl<'a> Machine<'a> {
         Ok(self.stack.split_off(m))
     }
 
+    /// Charges the cost of copying `v` against the budget; call it *before* cloning.
+    fn charge(&mut self, cost: usize) -> Result<(), PickleError> {
+        self.work = self.work.saturating_add(cost);
+        if self.work > MAX_COPY_WORK {
+            return Err(
+                self.malformed("too much copying through the memo (hostile or corrupt file)")
+            );
+        }
+        Ok(())
+    }
+
     fn memo_put(&mut self, key: u32) -> Result<(), PickleError> {
         if self.memo.len() >= MAX_MEMO {
             return Err(self.malformed("memo too large"));
         }
+        let left = MAX_COPY_WORK.saturating_sub(self.work) + 1;
+        let cost = weight(self.top()?, left);
+        self.charge(cost)?;
         let v = self.top()?.clone();
         self.memo.insert(key, v);
         Ok(())
     }
 
     fn memo_get(&mut self, key: u32) -> Result<(), PickleError> {
-        let v = self
+        let left = MAX_COPY_WORK.saturating_sub(self.work) + 1;
+        let cost = self
             .memo
             .get(&key)
-            .cloned()
+            .map(|v| weight(v, left))
             .ok_or_else(|| self.malformed(format!("memo key {key} was never stored")))?;
+        self.charge(cost)?;
+        let v = self.memo[&key].clone();
         self.push(v)
     }
 
@@ -520,6 +543,9 @@ impl<'a> Machine<'a> {
                     self.pop()?;
                 }
                 b'2' => {
+                    let left = MAX_COPY_WORK.saturating_sub(self.work) + 1;
+                    let cost = weight(self.top()?, left);
+                    self.charge(cost)?;
                     let v = self.top()?.clone();
                     self.push(v)?;
                 }
@@ -838,6 +864,32 @@ impl<'a> Machine<'a> {
     }
 }
 
+/// Size of `v` in nodes plus bytes/64, counting at most up to `cap`.
+fn weight(v: &Value, cap: usize) -> usize {
+    let mut total = 0usize;
+    let mut stack = vec![v];
+    while let Some(x) = stack.pop() {
+        total += 1;
+        match x {
+            Value::Str(s) => total += s.len() / 64,
+            Value::Bytes(b) => total += b.len() / 64,
+            Value::Array(a) => total += a.data.len() / 64,
+            Value::List(l) | Value::Tuple(l) => stack.extend(l.iter()),
+            Value::Dict(d) => {
+                for (k, v) in d {
+                    stack.push(k);
+                    stack.push(v);
+                }
+            }
+            _ => {}
+        }
+        if total >= cap {
+            return total;
+        }
+    }
+    total
+}
+
 fn pairs(items: Vec<Value>) -> Option<Vec<(Value, Value)>> {
     if !items.len().is_multiple_of(2) {
         return None;
@@ -984,6 +1036,23 @@ mod tests {
             read(&[0x80, 4, b'(', b'K', 1, b'a', b'.']),
             Err(PickleError::Malformed { .. })
         ));
+    }
+
+    #[test]
+    fn memo_copy_bomb_is_stopped() {
+        // A list that is memoised and fetched back again and again: quadratic copying.
+        let mut b = vec![0x80, 4, b']'];
+        for _ in 0..200 {
+            b.extend_from_slice(&[b'(', b'K', 1, b'K', 2, b'K', 3, b'e']);
+        }
+        for _ in 0..40_000 {
+            b.extend_from_slice(&[0x94, b'h', 0, b'a']);
+        }
+        b.push(b'.');
+        let t = std::time::Instant::now();
+        let r = read(&b);
+        assert!(matches!(r, Err(PickleError::Malformed { .. })), "{r:?}");
+        assert!(t.elapsed().as_secs() < 20, "took {:?}", t.elapsed());
     }
 
     #[test]
