@@ -36,6 +36,7 @@ demo: build
 # The end-to-end tests run target/debug/uapa, which `cargo test` alone does not rebuild:
 # `build` makes it first.
 test: build
+	@./scripts/setup-gym-venv.sh
 	$(CARGO) test --workspace
 
 lint: setup

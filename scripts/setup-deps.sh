@@ -51,3 +51,29 @@ PY
   ln -sfn "libmujoco.so.$mujoco_version" "$mujoco_dir/libmujoco.so"
   say "MuJoCo $mujoco_version library in .deps/mujoco/lib"
 fi
+
+# --- gymnasium model files ------------------------------------------------------
+# The MJCF files of the locomotion environments come from the gymnasium wheel, as the
+# MuJoCo library comes from its wheel: nothing third-party is copied into the repo.
+gym_version="1.4.0"
+assets="$root/.deps/gymnasium/assets"
+if [ ! -f "$assets/VERSION" ] || [ "$(cat "$assets/VERSION")" != "$gym_version" ]; then
+  tmp2="$(mktemp -d)"
+  say "downloading the gymnasium==$gym_version wheel for its MuJoCo model files"
+  python3 -m pip download --quiet --no-deps --only-binary=:all: "gymnasium==$gym_version" -d "$tmp2"
+  mkdir -p "$assets"
+  python3 - "$(ls "$tmp2"/gymnasium-*.whl | head -n1)" "$assets" "$gym_version" <<'PY'
+import os, sys, zipfile
+wheel, out, ver = sys.argv[1:]
+prefix = "gymnasium/envs/mujoco/assets/"
+with zipfile.ZipFile(wheel) as z:
+    for name in z.namelist():
+        if name.startswith(prefix) and name.endswith(".xml"):
+            with open(os.path.join(out, os.path.basename(name)), "wb") as f:
+                f.write(z.read(name))
+with open(os.path.join(out, "VERSION"), "w") as f:
+    f.write(ver)
+PY
+  rm -rf "$tmp2"
+  say "gymnasium $gym_version model files in .deps/gymnasium/assets"
+fi

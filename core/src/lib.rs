@@ -9,6 +9,7 @@
 //! The crate knows nothing of any user interface; the `uapa` binary is a thin layer over it.
 
 pub mod diagnostics;
+pub mod envs;
 pub mod frames;
 pub mod inspect;
 pub mod io;
