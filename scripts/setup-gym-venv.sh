@@ -4,7 +4,7 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="$root/.deps/venv-gym"
-want="gymnasium[mujoco]==1.4.0 mujoco==3.17.0 numpy==2.2.6"
+want="gymnasium[mujoco]==1.4.0 mujoco==3.17.0 numpy==2.2.6 h5py==3.14.0"
 if [ -f "$venv/.stamp" ] && [ "$(cat "$venv/.stamp")" = "$want" ]; then
   exit 0
 fi

@@ -94,6 +94,118 @@ Examples:
   uapa diagnose hopper.prefs.json --dataset hopper-medium-replay-v2.hdf5 --out reports/hopper
   uapa diagnose crowd/ scripted/ --group-weight uni-rlhf-scripted=0.5 --tie-weight 0")]
     Diagnose(DiagnoseArgs),
+    /// Behaviour policies: train linear policies with Augmented Random Search in MuJoCo.
+    #[command(subcommand)]
+    Policies(PoliciesCmd),
+    /// Offline datasets generated in MuJoCo, in D4RL's HDF5 layout.
+    #[command(subcommand)]
+    Datasets(DatasetsCmd),
+    /// Label a dataset with scripted annotator groups over iterative rounds.
+    #[command(after_help = "\
+Noise models (one for all groups, or one per group, comma-separated):
+  none | reversal:F:R (paper: 0.2:0.5) | stochastic[:LO:HI] | myopic[:LO:HI]
+  mistake:E | equal:D | skip:Q
+
+Examples:
+  uapa label hopper-medium-replay-uapa.hdf5 --groups 4 --rounds 4 --noise reversal:0.2:0.5 --seed 42 -o prefs.json
+  uapa label data.hdf5 --groups 3 --noise none,mistake:0.2,stochastic -o mixed.json")]
+    Label(LabelArgs),
+}
+
+/// `uapa policies …`.
+#[derive(Debug, Subcommand)]
+pub enum PoliciesCmd {
+    /// Train ARS linear policies, keeping checkpoints of graded quality.
+    #[command(after_help = "\
+Examples:
+  uapa policies train halfcheetah --iterations 120 --seed 42 --out datasets/policies/halfcheetah.json
+  uapa policies train hopper --iterations 150 --seed 42 --out datasets/policies/hopper.json")]
+    Train {
+        /// halfcheetah or hopper.
+        env: String,
+        /// ARS iterations.
+        #[arg(long, default_value_t = 120)]
+        iterations: usize,
+        /// Seed.
+        #[arg(long, default_value_t = 42)]
+        seed: u64,
+        /// Keep a checkpoint every this many iterations.
+        #[arg(long, default_value_t = 10)]
+        every: usize,
+        /// Worker threads (default: all cores; the result does not depend on it).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Output file.
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+    },
+}
+
+/// `uapa datasets …`.
+#[derive(Debug, Subcommand)]
+pub enum DatasetsCmd {
+    /// Generate a D4RL-layout dataset (random, medium, medium-replay, expert, medium-expert).
+    #[command(after_help = "\
+Behaviour policies default to datasets/policies/<env>.json (committed, made by `uapa policies
+train`). The quick preset collects 5 000 transitions; the D4RL size is 1 000 000 (200 000
+for medium-replay), set with --steps.
+
+Examples:
+  uapa datasets generate hopper --kind medium-replay --seed 42 --out hopper-medium-replay-uapa.hdf5
+  uapa datasets generate halfcheetah --kind random --steps 1000000 --out halfcheetah-random-uapa.hdf5")]
+    Generate {
+        /// halfcheetah or hopper.
+        env: String,
+        /// Dataset kind.
+        #[arg(long, default_value = "medium")]
+        kind: String,
+        /// Behaviour-policy file.
+        #[arg(long, value_name = "FILE")]
+        policies: Option<PathBuf>,
+        /// Transitions to collect.
+        #[arg(long, default_value_t = 5000)]
+        steps: usize,
+        /// Seed.
+        #[arg(long, default_value_t = 42)]
+        seed: u64,
+        /// Environments stepped in lockstep.
+        #[arg(long, default_value_t = 8)]
+        batch: usize,
+        /// Output HDF5 file.
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+    },
+}
+
+/// Arguments of `uapa label`.
+#[derive(Debug, clap::Args)]
+pub struct LabelArgs {
+    /// A dataset with rewards (D4RL or robomimic layout).
+    pub dataset: PathBuf,
+    /// Annotator groups.
+    #[arg(long, default_value_t = 4)]
+    pub groups: usize,
+    /// Rounds.
+    #[arg(long, default_value_t = 4)]
+    pub rounds: usize,
+    /// Voters per group.
+    #[arg(long, default_value_t = 3)]
+    pub voters: u32,
+    /// Pairs to draw.
+    #[arg(long, default_value_t = 500)]
+    pub pairs: usize,
+    /// Segment length.
+    #[arg(long, default_value_t = 50)]
+    pub segment_len: usize,
+    /// Noise model(s), comma-separated.
+    #[arg(long, default_value = "reversal:0.2:0.5")]
+    pub noise: String,
+    /// Seed.
+    #[arg(long, default_value_t = 42)]
+    pub seed: u64,
+    /// Output preference set (.json).
+    #[arg(short = 'o', long = "out", value_name = "FILE")]
+    pub out: PathBuf,
 }
 
 /// Arguments of `uapa diagnose`.

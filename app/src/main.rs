@@ -4,6 +4,7 @@ mod cli;
 #[macro_use]
 mod out;
 mod diagnose;
+mod generate;
 mod render;
 
 use std::process::ExitCode;
@@ -133,5 +134,8 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Diagnose(args) => diagnose::run(args),
+        Command::Policies(cmd) => generate::policies(cmd),
+        Command::Datasets(cmd) => generate::datasets(cmd),
+        Command::Label(args) => generate::label(args),
     }
 }

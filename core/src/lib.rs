@@ -8,6 +8,8 @@
 //!
 //! The crate knows nothing of any user interface; the `uapa` binary is a thin layer over it.
 
+pub mod annotators;
+pub mod datasets;
 pub mod diagnostics;
 pub mod envs;
 pub mod frames;

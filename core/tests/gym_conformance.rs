@@ -11,13 +11,18 @@ use serde_json::Value;
 use uapa_core::envs::{Env, EnvKind, Locomotion, LocomotionConfig};
 
 fn python() -> Option<PathBuf> {
-    let p = std::env::var_os("UAPA_GYM_PYTHON").map(PathBuf::from).unwrap_or_else(|| {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../.deps/venv-gym/bin/python")
-    });
+    let p = std::env::var_os("UAPA_GYM_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../.deps/venv-gym/bin/python")
+        });
     if p.exists() {
         Some(p)
     } else {
-        println!("SKIP: {} not found; `make test` creates it (scripts/setup-gym-venv.sh)", p.display());
+        println!(
+            "SKIP: {} not found; `make test` creates it (scripts/setup-gym-venv.sh)",
+            p.display()
+        );
         None
     }
 }
@@ -36,7 +41,13 @@ fn conform(name: &str, kind: EnvKind) {
     let out = dir.path().join("ref.json");
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scripts/gym_reference.py");
     let st = Command::new(&py)
-        .args([script.to_str().unwrap(), name, "1000", "42", out.to_str().unwrap()])
+        .args([
+            script.to_str().unwrap(),
+            name,
+            "1000",
+            "42",
+            out.to_str().unwrap(),
+        ])
         // Python's MuJoCo writes MUJOCO_LOG.TXT into its working folder: keep it out of ours.
         .current_dir(dir.path())
         .status()
@@ -59,7 +70,11 @@ fn conform(name: &str, kind: EnvKind) {
             let want_obs = floats(&ep["obs"][t]);
             let want_r = f(&ep["rewards"][t]);
             let want_term = ep["terminated"][t].as_bool().unwrap();
-            let same = s.obs.iter().zip(&want_obs).all(|(x, y)| x.to_bits() == y.to_bits())
+            let same = s
+                .obs
+                .iter()
+                .zip(&want_obs)
+                .all(|(x, y)| x.to_bits() == y.to_bits())
                 && s.reward.to_bits() == want_r.to_bits()
                 && s.terminated == want_term;
             if !same {
@@ -69,7 +84,10 @@ fn conform(name: &str, kind: EnvKind) {
         }
     }
     assert!(steps >= 1000, "only {steps} steps");
-    assert_eq!(mismatches, 0, "{name}: {mismatches} of {steps} steps differ; first {first_bad:?}");
+    assert_eq!(
+        mismatches, 0,
+        "{name}: {mismatches} of {steps} steps differ; first {first_bad:?}"
+    );
     assert_eq!(env.obs_dim(), floats(&r["episodes"][0]["obs0"]).len());
 }
 

@@ -94,7 +94,10 @@ pub fn install_log_hook() {
 
 /// MuJoCo messages seen so far (distinct, at most 100).
 pub fn mujoco_messages() -> Vec<String> {
-    MUJOCO_MESSAGES.lock().map(|v| v.clone()).unwrap_or_default()
+    MUJOCO_MESSAGES
+        .lock()
+        .map(|v| v.clone())
+        .unwrap_or_default()
 }
 
 /// A HalfCheetah or Hopper environment.

@@ -1,7 +1,9 @@
 //! Environments: MuJoCo locomotion with gymnasium's v5 semantics, and the `Env` trait every
 //! simulator (later also the Python manipulation workers) implements.
 
+pub mod ars;
 pub mod locomotion;
+pub mod rollout;
 
 use std::path::PathBuf;
 

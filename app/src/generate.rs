@@ -1,0 +1,201 @@
+//! `uapa policies train`, `uapa datasets generate`, `uapa label`.
+
+use std::path::PathBuf;
+
+use anyhow::{anyhow, bail, Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use uapa_core::annotators::{self, LabelSpec, Noise};
+use uapa_core::datasets::{self, DatasetKind, GenerateSpec, PolicySet};
+use uapa_core::envs::ars::ArsConfig;
+use uapa_core::envs::rollout::mean_std;
+use uapa_core::envs::EnvKind;
+use uapa_core::inspect::{self, Loaded};
+use uapa_core::io::d4rl;
+
+use crate::cli::{DatasetsCmd, LabelArgs, PoliciesCmd};
+
+fn env_kind(s: &str) -> Result<EnvKind> {
+    EnvKind::parse(s).ok_or_else(|| anyhow!("unknown environment {s:?}: use halfcheetah or hopper"))
+}
+
+fn bar(len: u64, what: &str) -> ProgressBar {
+    let b = ProgressBar::new(len);
+    b.set_style(
+        ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {pos}/{len} {msg} ({per_sec}, eta {eta})",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    b.set_prefix(what.to_string());
+    b
+}
+
+/// `uapa policies …`.
+pub fn policies(cmd: PoliciesCmd) -> Result<()> {
+    let PoliciesCmd::Train {
+        env,
+        iterations,
+        seed,
+        every,
+        threads,
+        out,
+    } = cmd;
+    let kind = env_kind(&env)?;
+    let mut cfg = ArsConfig::new(kind, iterations, seed);
+    cfg.eval_every = every.max(1);
+    if let Some(t) = threads {
+        cfg.threads = t.max(1);
+    }
+    let command = format!(
+        "uapa policies train {} --iterations {iterations} --seed {seed} --every {} --out {}",
+        kind.d4rl_name(),
+        cfg.eval_every,
+        out.display()
+    );
+    let b = bar(iterations as u64, "ARS");
+    let set = PolicySet::train(&cfg, command, |p| {
+        b.set_position(p.iteration as u64);
+        if let Some(r) = p.eval_return {
+            b.set_message(format!("return {r:.1}"));
+        }
+    })?;
+    b.finish_and_clear();
+    set.save(&out)?;
+    for c in &set.checkpoints {
+        outln!(
+            "iteration {:>4}  steps {:>9}  return {:>9.1}  normalised {:>6.1}",
+            c.iteration,
+            c.steps,
+            c.eval_return,
+            kind.normalised_score(c.eval_return)
+        );
+    }
+    outln!(
+        "medium = iteration {}, expert = iteration {}; wrote {}",
+        set.checkpoints[set.medium()].iteration,
+        set.checkpoints[set.expert()].iteration,
+        out.display()
+    );
+    Ok(())
+}
+
+fn default_policies(kind: EnvKind) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../datasets/policies")
+        .join(format!("{}.json", kind.d4rl_name()))
+}
+
+/// `uapa datasets …`.
+pub fn datasets(cmd: DatasetsCmd) -> Result<()> {
+    let DatasetsCmd::Generate {
+        env,
+        kind,
+        policies,
+        steps,
+        seed,
+        batch,
+        out,
+    } = cmd;
+    let env = env_kind(&env)?;
+    let kind = DatasetKind::parse(&kind).ok_or_else(|| {
+        anyhow!("unknown kind {kind:?}: use random, medium, medium-replay, expert or medium-expert")
+    })?;
+    if steps == 0 {
+        bail!("--steps must be at least 1");
+    }
+    let set = if kind == DatasetKind::Random {
+        None
+    } else {
+        let p = policies.unwrap_or_else(|| default_policies(env));
+        Some(
+            PolicySet::load(&p)
+                .with_context(|| format!("behaviour policies for {}", env.d4rl_name()))?,
+        )
+    };
+    if let Some(s) = &set {
+        if s.config.env != env {
+            bail!(
+                "the behaviour policies are for {:?}, not {:?}",
+                s.config.env,
+                env
+            );
+        }
+    }
+    let b = bar(steps as u64, "collect");
+    let g = datasets::generate(
+        &GenerateSpec {
+            env,
+            kind,
+            steps,
+            seed,
+            batch,
+        },
+        set.as_ref(),
+        &mut |n| b.set_position(n as u64),
+    )?;
+    b.finish_and_clear();
+    let nq = match env {
+        EnvKind::HalfCheetah => 9,
+        EnvKind::Hopper => 6,
+    };
+    d4rl::write(
+        &out,
+        &g.store,
+        &d4rl::WriteOptions {
+            next_observations: true,
+            qpos_dim: Some(nq),
+            ..Default::default()
+        },
+    )?;
+    let (m, sd) = mean_std(&g.returns);
+    // Only complete episodes (terminal or time limit) have comparable returns.
+    outln!(
+        "{}: {} transitions, {} episodes; return {:.1} ± {:.1} (normalised {:.1} ± {:.1})",
+        out.display(),
+        g.store.len(),
+        g.returns.len(),
+        m,
+        sd,
+        env.normalised_score(m),
+        100.0 * sd / (env.d4rl_reference().1 - env.d4rl_reference().0)
+    );
+    Ok(())
+}
+
+/// `uapa label`.
+pub fn label(a: LabelArgs) -> Result<()> {
+    let Loaded::Store { store, .. } = inspect::load(&a.dataset)? else {
+        bail!("{} holds labels, not a dataset", a.dataset.display());
+    };
+    let noise = a
+        .noise
+        .split(',')
+        .map(|s| Noise::parse(s.trim()))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| anyhow!(e))?;
+    let spec = LabelSpec {
+        groups: a.groups,
+        rounds: a.rounds,
+        voters: a.voters,
+        pairs: a.pairs,
+        segment_len: a.segment_len,
+        noise,
+        seed: a.seed,
+    };
+    let (set, stats) = annotators::label(&store, &spec)?;
+    set.save(&a.out)?;
+    let votes: u64 = stats.votes.iter().flatten().sum();
+    let against: u64 = stats.against_truth.iter().flatten().sum();
+    outln!(
+        "{}: {} pairs, {} groups × {} rounds × {} voters = {} votes; {:.1} % against the noise-free label",
+        a.out.display(),
+        set.pairs.len(),
+        a.groups,
+        a.rounds,
+        a.voters,
+        votes,
+        100.0 * against as f64 / votes.max(1) as f64
+    );
+    Ok(())
+}

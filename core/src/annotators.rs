@@ -1,0 +1,367 @@
+//! Scripted annotator groups: the paper's iterative labelling protocol (§5, App. D.4) on a
+//! dataset with ground-truth rewards, with noise models whose settings are known.
+//!
+//! Segments of `segment_len` rows are drawn inside episodes; `pairs` pairs are drawn once.
+//! In every round every group's `voters` each vote on every pair, from the segments'
+//! ground-truth returns distorted by the group's noise model:
+//!
+//! | noise | a voter's vote |
+//! |---|---|
+//! | `none` | the segment with the higher return (tie if equal) |
+//! | `reversal:f:r` | per round, a fraction `f` of the pairs is picked; on those each voter reverses the true label with probability `r` (paper: f = 0.2, r = 0.5; Table 5: r = 0.25 / 0.5 / 0.75) |
+//! | `stochastic[:lo:hi]` | Bradley–Terry: first with probability σ(ΔR / (T·s)), T ~ U(lo, hi) per round (default 1–3), s = std of the pairs' return gaps |
+//! | `myopic[:lo:hi]` | compares Σ γ^(L−1−t) r_t, γ ~ U(lo, hi) per round (default 0.5–0.999): later steps weigh more |
+//! | `mistake:e` | the true label, flipped with probability e (B-Pref) |
+//! | `equal:d` | a tie when |ΔR| < d·s, else the true label (B-Pref) |
+//! | `skip:d` | no vote when both segment returns lie below the d-quantile of segment returns (B-Pref) |
+//!
+//! Segment starts index raw rows (index space `raw`). Everything is seeded.
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::prefs::{Group, GroupKind, IndexSpace, PreferenceSet, Segment, Vote};
+use crate::store::TrajectoryStore;
+
+/// A noise model of one annotator group.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "model", rename_all = "snake_case")]
+pub enum Noise {
+    /// Perfect voters.
+    None,
+    /// The paper's reversal: `fraction` of pairs per round, each vote reversed w.p. `rate`.
+    Reversal {
+        /// Share of pairs picked per round.
+        fraction: f64,
+        /// Reversal probability on picked pairs.
+        rate: f64,
+    },
+    /// Boltzmann-rational voters with a temperature drawn per round from (lo, hi).
+    Stochastic {
+        /// Lowest temperature.
+        lo: f64,
+        /// Highest temperature.
+        hi: f64,
+    },
+    /// Discounted returns with γ drawn per round from (lo, hi).
+    Myopic {
+        /// Lowest discount.
+        lo: f64,
+        /// Highest discount.
+        hi: f64,
+    },
+    /// Flips each vote with probability `eps`.
+    Mistake {
+        /// Flip probability.
+        eps: f64,
+    },
+    /// Ties when the return gap is below `delta` return-gap standard deviations.
+    Equal {
+        /// Threshold in gap std units.
+        delta: f64,
+    },
+    /// Skips pairs whose segments both fall below the `quantile` of segment returns.
+    Skip {
+        /// Quantile in (0, 1).
+        quantile: f64,
+    },
+}
+
+impl Noise {
+    /// Parses `none`, `reversal:0.2:0.5`, `stochastic`, `stochastic:1:3`, `myopic`,
+    /// `myopic:0.5:0.999`, `mistake:0.1`, `equal:0.1`, `skip:0.1`.
+    pub fn parse(s: &str) -> Result<Noise, String> {
+        let parts: Vec<&str> = s.split(':').collect();
+        let num = |i: usize, d: f64| -> Result<f64, String> {
+            match parts.get(i) {
+                None => Ok(d),
+                Some(x) => x
+                    .parse::<f64>()
+                    .map_err(|_| format!("{s:?}: {x:?} is not a number")),
+            }
+        };
+        let prob = |x: f64, what: &str| -> Result<f64, String> {
+            if (0.0..=1.0).contains(&x) {
+                Ok(x)
+            } else {
+                Err(format!("{s:?}: {what} {x} must lie in [0, 1]"))
+            }
+        };
+        let n = match parts[0] {
+            "none" => Noise::None,
+            "reversal" => Noise::Reversal { fraction: prob(num(1, 0.2)?, "fraction")?, rate: prob(num(2, 0.5)?, "rate")? },
+            "stochastic" => Noise::Stochastic { lo: num(1, 1.0)?, hi: num(2, 3.0)? },
+            "myopic" => Noise::Myopic { lo: prob(num(1, 0.5)?, "discount")?, hi: prob(num(2, 0.999)?, "discount")? },
+            "mistake" => Noise::Mistake { eps: prob(num(1, 0.1)?, "eps")? },
+            "equal" => Noise::Equal { delta: num(1, 0.1)? },
+            "skip" => Noise::Skip { quantile: prob(num(1, 0.1)?, "quantile")? },
+            other => {
+                return Err(format!(
+                    "unknown noise model {other:?}; use none, reversal:F:R, stochastic[:LO:HI], myopic[:LO:HI], mistake:E, equal:D or skip:Q"
+                ))
+            }
+        };
+        match n {
+            Noise::Stochastic { lo, hi } if !(0.0 < lo && lo <= hi) => {
+                Err(format!("{s:?}: need 0 < lo <= hi"))
+            }
+            Noise::Myopic { lo, hi } if lo > hi => Err(format!("{s:?}: need lo <= hi")),
+            _ => Ok(n),
+        }
+    }
+
+    fn describe(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+}
+
+/// What to label.
+#[derive(Debug, Clone)]
+pub struct LabelSpec {
+    /// Number of groups.
+    pub groups: usize,
+    /// Number of rounds.
+    pub rounds: usize,
+    /// Voters per group.
+    pub voters: u32,
+    /// Pairs to draw.
+    pub pairs: usize,
+    /// Segment length.
+    pub segment_len: usize,
+    /// One noise model for all groups, or one per group.
+    pub noise: Vec<Noise>,
+    /// Seed.
+    pub seed: u64,
+}
+
+/// Ground truth of what the scripted groups did, for checking noise statistics.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct LabelStats {
+    /// Votes cast, per group and round.
+    pub votes: Vec<Vec<u64>>,
+    /// Decisive votes against the noise-free label, per group and round.
+    pub against_truth: Vec<Vec<u64>>,
+    /// Votes skipped, per group and round.
+    pub skipped: Vec<Vec<u64>>,
+}
+
+/// Why labelling failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LabelError {
+    /// The dataset has no rewards.
+    #[error("the dataset has no rewards: scripted annotators compare ground-truth returns")]
+    NoRewards,
+    /// No episode is long enough.
+    #[error("no episode has {0} rows; use a shorter --segment-len")]
+    TooShort(usize),
+    /// Noise list length does not match the groups.
+    #[error("{0} noise models for {1} groups: give one for all or one per group")]
+    NoiseCount(usize, usize),
+    /// Bad counts.
+    #[error("groups, rounds, voters and pairs must all be at least 1")]
+    Empty,
+}
+
+fn sigmoid(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+/// Labels `store` with scripted groups into a preference set.
+pub fn label(
+    store: &TrajectoryStore,
+    spec: &LabelSpec,
+) -> Result<(PreferenceSet, LabelStats), LabelError> {
+    let rewards = store.rewards.as_ref().ok_or(LabelError::NoRewards)?;
+    if spec.groups == 0
+        || spec.rounds == 0
+        || spec.voters == 0
+        || spec.pairs == 0
+        || spec.segment_len == 0
+    {
+        return Err(LabelError::Empty);
+    }
+    let noise: Vec<Noise> = match spec.noise.len() {
+        1 => vec![spec.noise[0]; spec.groups],
+        n if n == spec.groups => spec.noise.clone(),
+        n => return Err(LabelError::NoiseCount(n, spec.groups)),
+    };
+    let l = spec.segment_len;
+    let eligible: Vec<(usize, usize)> = store
+        .episodes
+        .iter()
+        .filter(|e| e.len >= l)
+        .map(|e| (e.start, e.len - l + 1))
+        .collect();
+    let total: usize = eligible.iter().map(|e| e.1).sum();
+    if total == 0 {
+        return Err(LabelError::TooShort(l));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
+    let draw_start = |rng: &mut ChaCha8Rng| {
+        let mut k = rng.random_range(0..total);
+        for &(s, n) in &eligible {
+            if k < n {
+                return s + k;
+            }
+            k -= n;
+        }
+        unreachable!("k < total")
+    };
+    let pairs: Vec<(usize, usize)> = (0..spec.pairs)
+        .map(|_| {
+            let a = draw_start(&mut rng);
+            let mut b = draw_start(&mut rng);
+            while b == a && total > 1 {
+                b = draw_start(&mut rng);
+            }
+            (a, b)
+        })
+        .collect();
+    let seg_ret = |s: usize| rewards[s..s + l].iter().map(|&r| r as f64).sum::<f64>();
+    let rets: Vec<(f64, f64)> = pairs
+        .iter()
+        .map(|&(a, b)| (seg_ret(a), seg_ret(b)))
+        .collect();
+    let gaps: Vec<f64> = rets.iter().map(|(a, b)| a - b).collect();
+    let gap_sd = {
+        let m = gaps.iter().sum::<f64>() / gaps.len() as f64;
+        (gaps.iter().map(|g| (g - m) * (g - m)).sum::<f64>() / gaps.len() as f64)
+            .sqrt()
+            .max(1e-12)
+    };
+    let mut all_rets: Vec<f64> = rets.iter().flat_map(|&(a, b)| [a, b]).collect();
+    all_rets.sort_by(f64::total_cmp);
+    let truth = |ra: f64, rb: f64| {
+        if ra > rb {
+            Vote::First
+        } else if rb > ra {
+            Vote::Second
+        } else {
+            Vote::Tie
+        }
+    };
+    let flip = |v: Vote| match v {
+        Vote::First => Vote::Second,
+        Vote::Second => Vote::First,
+        Vote::Tie => Vote::Tie,
+    };
+
+    let mut set = PreferenceSet::new(store.metadata.get("name").cloned(), IndexSpace::Raw);
+    for (g, n) in noise.iter().enumerate() {
+        set.add_group(Group {
+            name: format!("scripted-{g}"),
+            kind: GroupKind::Scripted,
+            sources: vec![],
+            note: n.describe(),
+        })
+        .expect("distinct names");
+    }
+    set.metadata.insert("segment_len".into(), l.to_string());
+    set.metadata
+        .insert("annotators/seed".into(), spec.seed.to_string());
+    set.metadata
+        .insert("annotators/voters".into(), spec.voters.to_string());
+    let mut stats = LabelStats {
+        votes: vec![vec![0; spec.rounds]; spec.groups],
+        against_truth: vec![vec![0; spec.rounds]; spec.groups],
+        skipped: vec![vec![0; spec.rounds]; spec.groups],
+    };
+    for round in 0..spec.rounds {
+        for (g, n) in noise.iter().enumerate() {
+            // Per-(round, group) stream, so adding a group does not change the others.
+            let mut r = ChaCha8Rng::seed_from_u64(
+                spec.seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(1 + (round * 1000 + g) as u64)),
+            );
+            let temp = match *n {
+                Noise::Stochastic { lo, hi } => r.random_range(lo..=hi),
+                _ => 1.0,
+            };
+            let gamma = match *n {
+                Noise::Myopic { lo, hi } => r.random_range(lo..=hi),
+                _ => 1.0,
+            };
+            let picked: Vec<bool> = match *n {
+                Noise::Reversal { fraction, .. } => (0..pairs.len())
+                    .map(|_| r.random::<f64>() < fraction)
+                    .collect(),
+                _ => vec![false; pairs.len()],
+            };
+            let skip_below = match *n {
+                Noise::Skip { quantile } => {
+                    all_rets[((all_rets.len() - 1) as f64 * quantile) as usize]
+                }
+                _ => f64::NEG_INFINITY,
+            };
+            for (p, &(a, b)) in pairs.iter().enumerate() {
+                let (ra, rb) = rets[p];
+                let t = truth(ra, rb);
+                let (sa, sb) = (
+                    Segment {
+                        start: a as u64,
+                        len: l as u32,
+                    },
+                    Segment {
+                        start: b as u64,
+                        len: l as u32,
+                    },
+                );
+                if ra < skip_below && rb < skip_below {
+                    stats.skipped[g][round] += spec.voters as u64;
+                    continue;
+                }
+                for _ in 0..spec.voters {
+                    let v = match *n {
+                        Noise::None => t,
+                        Noise::Reversal { rate, .. } => {
+                            if picked[p] && r.random::<f64>() < rate {
+                                flip(t)
+                            } else {
+                                t
+                            }
+                        }
+                        Noise::Stochastic { .. } => {
+                            if r.random::<f64>() < sigmoid((ra - rb) / (temp * gap_sd)) {
+                                Vote::First
+                            } else {
+                                Vote::Second
+                            }
+                        }
+                        Noise::Myopic { .. } => {
+                            let disc = |s: usize| {
+                                rewards[s..s + l]
+                                    .iter()
+                                    .enumerate()
+                                    .map(|(i, &x)| gamma.powi((l - 1 - i) as i32) * x as f64)
+                                    .sum::<f64>()
+                            };
+                            truth(disc(a), disc(b))
+                        }
+                        Noise::Mistake { eps } => {
+                            if r.random::<f64>() < eps {
+                                flip(t)
+                            } else {
+                                t
+                            }
+                        }
+                        Noise::Equal { delta } => {
+                            if (ra - rb).abs() < delta * gap_sd {
+                                Vote::Tie
+                            } else {
+                                t
+                            }
+                        }
+                        Noise::Skip { .. } => t,
+                    };
+                    stats.votes[g][round] += 1;
+                    if v != t && v != Vote::Tie && t != Vote::Tie {
+                        stats.against_truth[g][round] += 1;
+                    }
+                    set.add_vote(sa, sb, g as u16, round as u16, v, 1)
+                        .expect("valid group");
+                }
+            }
+        }
+    }
+    Ok((set, stats))
+}

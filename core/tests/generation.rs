@@ -1,0 +1,315 @@
+//! Behaviour policies, generated datasets and scripted annotators.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use uapa_core::annotators::{label, LabelSpec, Noise};
+use uapa_core::datasets::{generate, DatasetKind, GenerateSpec, PolicySet};
+use uapa_core::envs::ars::train;
+use uapa_core::envs::rollout::{collect, CollectSpec, RandomPolicy};
+use uapa_core::envs::{EnvKind, LocomotionConfig};
+use uapa_core::io::d4rl;
+use uapa_core::prefs::Vote;
+use uapa_core::store::{EpisodeEnd, TrajectoryStore};
+
+fn committed(env: &str) -> PolicySet {
+    let p =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("../datasets/policies/{env}.json"));
+    PolicySet::load(&p).unwrap()
+}
+
+/// The committed checkpoints are reproduced by their command: re-running its first ten
+/// iterations (on one thread instead of all cores) gives bit-identical weights and returns.
+#[test]
+fn committed_policies_are_reproduced_by_their_command() {
+    for env in ["hopper", "halfcheetah"] {
+        let set = committed(env);
+        assert!(
+            set.command
+                .starts_with(&format!("uapa policies train {env} ")),
+            "{}",
+            set.command
+        );
+        let mut cfg = set.config.clone();
+        cfg.iterations = cfg.eval_every;
+        cfg.threads = 1;
+        let got = train(&cfg, |_| {}).unwrap();
+        assert_eq!(got.len(), 2);
+        for k in 0..2 {
+            assert_eq!(got[k].iteration, set.checkpoints[k].iteration);
+            assert_eq!(
+                got[k].steps, set.checkpoints[k].steps,
+                "{env} checkpoint {k}"
+            );
+            assert_eq!(
+                got[k].eval_return.to_bits(),
+                set.checkpoints[k].eval_return.to_bits(),
+                "{env} {k}"
+            );
+            assert_eq!(got[k].policy, set.checkpoints[k].policy, "{env} {k}");
+        }
+    }
+}
+
+#[test]
+fn committed_policies_are_graded() {
+    for env in ["hopper", "halfcheetah"] {
+        let s = committed(env);
+        let (m, e) = (s.medium(), s.expert());
+        let (rm, re) = (s.checkpoints[m].eval_return, s.checkpoints[e].eval_return);
+        assert!(m < e && rm < re, "{env}: medium {rm} expert {re}");
+        assert!(re > 2000.0, "{env} expert return {re}");
+    }
+}
+
+fn quick(
+    env: EnvKind,
+    kind: DatasetKind,
+    steps: usize,
+    batch: usize,
+) -> uapa_core::datasets::Generated {
+    let p = committed(env.d4rl_name());
+    let pol = (kind != DatasetKind::Random).then_some(&p);
+    generate(
+        &GenerateSpec {
+            env,
+            kind,
+            steps,
+            seed: 42,
+            batch,
+        },
+        pol,
+        &mut |_| {},
+    )
+    .unwrap()
+}
+
+fn same_store(a: &TrajectoryStore, b: &TrajectoryStore) {
+    assert_eq!(a.observations, b.observations);
+    assert_eq!(a.next_observations, b.next_observations);
+    assert_eq!(a.actions, b.actions);
+    assert_eq!(a.rewards, b.rewards);
+    assert_eq!(a.terminals, b.terminals);
+    assert_eq!(a.timeouts, b.timeouts);
+    assert_eq!(a.states, b.states);
+    assert_eq!(a.episodes, b.episodes);
+}
+
+#[test]
+fn generated_datasets_read_back_exactly_and_are_deterministic() {
+    let dir = tempfile::tempdir().unwrap();
+    for (env, nq) in [(EnvKind::Hopper, 6), (EnvKind::HalfCheetah, 9)] {
+        for kind in [
+            DatasetKind::Random,
+            DatasetKind::MediumReplay,
+            DatasetKind::MediumExpert,
+        ] {
+            let g = quick(env, kind, 2500, 4);
+            assert_eq!(g.store.len(), 2500, "{env:?} {kind:?}");
+            assert!(g.store.check().is_ok());
+            // Never both flags; episodes end exactly at a flag or at the end of the data.
+            assert!(g
+                .store
+                .terminals
+                .iter()
+                .zip(&g.store.timeouts)
+                .all(|(t, o)| !(t & o)));
+            let p = dir
+                .path()
+                .join(format!("{}-{}.hdf5", env.d4rl_name(), kind.as_str()));
+            d4rl::write(
+                &p,
+                &g.store,
+                &d4rl::WriteOptions {
+                    next_observations: true,
+                    qpos_dim: Some(nq),
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            let back = d4rl::read(&p, &Default::default()).unwrap();
+            same_store(&back, &g.store);
+            assert_eq!(
+                back.metadata["metadata/name"],
+                format!("{}-{}-uapa", env.d4rl_name(), kind.as_str())
+            );
+        }
+    }
+    // Same seed, other batch size: identical data.
+    let a = quick(EnvKind::Hopper, DatasetKind::Medium, 3000, 1);
+    let b = quick(EnvKind::Hopper, DatasetKind::Medium, 3000, 8);
+    same_store(&a.store, &b.store);
+    assert_eq!(a.returns, b.returns);
+}
+
+#[test]
+fn hopper_episodes_terminate_when_unhealthy() {
+    let c = collect(
+        &RandomPolicy,
+        &CollectSpec {
+            env: LocomotionConfig::new(EnvKind::Hopper),
+            episodes: 5,
+            max_steps: None,
+            batch: 2,
+            seed: 7,
+        },
+    )
+    .unwrap();
+    assert_eq!(c.store.episodes.len(), 5);
+    // Random actions make the hopper fall long before the time limit.
+    assert!(c
+        .store
+        .episodes
+        .iter()
+        .all(|e| e.end == EpisodeEnd::Terminal && e.len < 1000));
+}
+
+fn gym_python() -> Option<PathBuf> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../.deps/venv-gym/bin/python");
+    if p.exists() {
+        Some(p)
+    } else {
+        println!("SKIP: {} missing (make test creates it)", p.display());
+        None
+    }
+}
+
+/// A generated file opens in h5py with D4RL's keys and dtypes.
+#[test]
+fn generated_file_has_d4rl_keys_and_dtypes_in_h5py() {
+    let Some(py) = gym_python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("h.hdf5");
+    let g = quick(EnvKind::Hopper, DatasetKind::Medium, 1500, 2);
+    d4rl::write(
+        &p,
+        &g.store,
+        &d4rl::WriteOptions {
+            next_observations: true,
+            qpos_dim: Some(6),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let script = r#"
+import sys, h5py
+f = h5py.File(sys.argv[1], "r")
+for k in ["observations", "next_observations", "actions", "rewards", "terminals", "timeouts", "infos/qpos", "infos/qvel"]:
+    print(k, f[k].dtype, f[k].shape)
+print("metadata", sorted(f["metadata"].keys()))
+"#;
+    let out = Command::new(py)
+        .args(["-c", script, p.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let t = String::from_utf8_lossy(&out.stdout);
+    for line in [
+        "observations float32 (1500, 11)",
+        "next_observations float32 (1500, 11)",
+        "actions float32 (1500, 3)",
+        "rewards float32 (1500,)",
+        "terminals bool (1500,)",
+        "timeouts bool (1500,)",
+        "infos/qpos float64 (1500, 6)",
+        "infos/qvel float64 (1500, 6)",
+    ] {
+        assert!(t.contains(line), "missing {line:?} in\n{t}");
+    }
+    assert!(t.contains("'algorithm'") && t.contains("'name'"), "{t}");
+}
+
+fn labelled(
+    noise: &str,
+    pairs: usize,
+) -> (
+    uapa_core::PreferenceSet,
+    uapa_core::annotators::LabelStats,
+    TrajectoryStore,
+) {
+    let g = quick(EnvKind::Hopper, DatasetKind::MediumReplay, 6000, 4);
+    let spec = LabelSpec {
+        groups: 2,
+        rounds: 4,
+        voters: 3,
+        pairs,
+        segment_len: 20,
+        noise: vec![Noise::parse(noise).unwrap()],
+        seed: 42,
+    };
+    let (set, stats) = label(&g.store, &spec).unwrap();
+    (set, stats, g.store)
+}
+
+/// Share of decisive votes that go against the segments' true returns, recomputed from the
+/// preference set and the dataset (not from the labeller's own bookkeeping).
+fn measured_reversal(set: &uapa_core::PreferenceSet, store: &TrajectoryStore) -> (f64, u64, u64) {
+    let r = store.rewards.as_ref().unwrap();
+    let ret = |s: uapa_core::prefs::Segment| {
+        r[s.start as usize..(s.start + s.len as u64) as usize]
+            .iter()
+            .map(|&x| x as f64)
+            .sum::<f64>()
+    };
+    let (mut against, mut n) = (0u64, 0u64);
+    for v in &set.votes {
+        let (a, b) = set.pair_segments(v.pair);
+        let truth = if ret(a) > ret(b) {
+            Vote::First
+        } else if ret(b) > ret(a) {
+            Vote::Second
+        } else {
+            continue;
+        };
+        n += (v.first + v.second) as u64;
+        against += if truth == Vote::First {
+            v.second
+        } else {
+            v.first
+        } as u64;
+    }
+    (against as f64 / n as f64, n, against)
+}
+
+#[test]
+fn reversal_noise_matches_its_settings() {
+    // Paper default: 20 % of pairs per round, each vote reversed with probability 50 %:
+    // 10 % of votes against the truth.
+    let (set, stats, store) = labelled("reversal:0.2:0.5", 800);
+    let (rate, n, against) = measured_reversal(&set, &store);
+    let sd = (0.1f64 * 0.9 / n as f64).sqrt();
+    assert!(
+        (rate - 0.1).abs() < 4.0 * sd,
+        "reversal rate {rate} over {n} votes (sd {sd})"
+    );
+    // The labeller's own bookkeeping agrees with the recount from the set.
+    let bookkept: u64 = stats.against_truth.iter().flatten().sum();
+    assert_eq!(bookkept, against);
+    let votes: u64 = stats.votes.iter().flatten().sum();
+    assert_eq!(votes, 800 * 2 * 4 * 3);
+    assert_eq!(set.groups.len(), 2);
+    assert_eq!(set.rounds(), vec![0, 1, 2, 3]);
+    // Reversals differ between rounds, so majorities flip for some pairs.
+    let r = uapa_core::diagnostics::diagnose(&set, Some(&store), &Default::default()).unwrap();
+    assert!(r.set.flipped_pairs > 0);
+}
+
+#[test]
+fn mistake_and_perfect_teachers() {
+    let (set, _, store) = labelled("mistake:0.3", 600);
+    let (rate, n, _) = measured_reversal(&set, &store);
+    let sd = (0.3f64 * 0.7 / n as f64).sqrt();
+    assert!((rate - 0.3).abs() < 4.0 * sd, "mistake rate {rate} (n {n})");
+    let (set, _, store) = labelled("none", 300);
+    assert_eq!(measured_reversal(&set, &store).0, 0.0);
+    // Equal teacher: more ties as the threshold grows.
+    let (a, _, _) = labelled("equal:0.05", 300);
+    let (b, _, _) = labelled("equal:0.5", 300);
+    assert!(b.tally(None).tie > a.tally(None).tie);
+    assert!(Noise::parse("reversal:1.5:0.5").is_err());
+    assert!(Noise::parse("bogus").is_err());
+}
