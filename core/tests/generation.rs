@@ -35,18 +35,15 @@ fn committed_policies_are_reproduced_by_their_command() {
         cfg.threads = 1;
         let got = train(&cfg, |_| {}).unwrap();
         assert_eq!(got.len(), 2);
-        for k in 0..2 {
-            assert_eq!(got[k].iteration, set.checkpoints[k].iteration);
+        for (k, (g, want)) in got.iter().zip(&set.checkpoints).enumerate() {
+            assert_eq!(g.iteration, want.iteration);
+            assert_eq!(g.steps, want.steps, "{env} checkpoint {k}");
             assert_eq!(
-                got[k].steps, set.checkpoints[k].steps,
-                "{env} checkpoint {k}"
-            );
-            assert_eq!(
-                got[k].eval_return.to_bits(),
-                set.checkpoints[k].eval_return.to_bits(),
+                g.eval_return.to_bits(),
+                want.eval_return.to_bits(),
                 "{env} {k}"
             );
-            assert_eq!(got[k].policy, set.checkpoints[k].policy, "{env} {k}");
+            assert_eq!(g.policy, want.policy, "{env} {k}");
         }
     }
 }
