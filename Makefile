@@ -51,7 +51,9 @@ fuzz: setup
 	@./scripts/fuzz.sh $(FUZZ_SECONDS)
 
 bench: setup
-	$(CARGO) bench -p uapa-core --bench diagnostics
+	@./scripts/setup-gym-venv.sh
+	$(CARGO) bench -p uapa-core --bench diagnostics --bench rollout
+	.deps/venv-gym/bin/python scripts/gym_speed.py target/gym-speed.json
 	@python3 scripts/bench-report.py
 
 clean-deps:

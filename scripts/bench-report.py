@@ -37,6 +37,17 @@ for sample in sorted(crit.glob("*/*/new/sample.json")):
     group, name = sample.parts[-4], sample.parts[-3]
     rows.append((f"{group}/{name}", statistics.median(per), quantile(per, 0.1), quantile(per, 0.9), len(per)))
 
+# Reference timings from other stacks, measured in the same `make bench` run.
+gym = Path(os.environ.get("CARGO_TARGET_DIR", root / "target")) / "gym-speed.json"
+ours = {n: m for n, m, *_ in rows}
+extra = []
+if gym.exists():
+    for name, per in json.loads(gym.read_text()).items():
+        rows.append((name, statistics.median(per), quantile(per, 0.1), quantile(per, 0.9), len(per)))
+        mine = ours.get(name.replace("gymnasium/", "rollout/"))
+        if mine:
+            extra.append(f"- `{name.split('/')[1]}`: uapa is {statistics.median(per) / mine:.2f}× as fast as gymnasium (ratio of medians).")
+
 cpu = "unknown"
 try:
     for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -56,6 +67,8 @@ lines = [
     "|---|---|---|---|---|",
 ]
 lines += [f"| `{n}` | {fmt(m)} | {fmt(a)} | {fmt(b)} | {k} |" for n, m, a, b, k in rows]
+if extra:
+    lines += ["", "gymnasium 1.4.0 + mujoco 3.17.0 (Python) on the same workload, same run:", ""] + extra
 out.parent.mkdir(exist_ok=True)
 out.write_text("\n".join(lines) + "\n")
 print(out.read_text())
