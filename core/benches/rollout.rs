@@ -15,7 +15,11 @@ fn bench(c: &mut Criterion) {
         let mut env = Locomotion::new(LocomotionConfig::new(kind)).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(42);
         let actions: Vec<Vec<f64>> = (0..1000)
-            .map(|_| (0..env.act_dim()).map(|_| rng.random_range(-1.0..=1.0)).collect())
+            .map(|_| {
+                (0..env.act_dim())
+                    .map(|_| rng.random_range(-1.0..=1.0))
+                    .collect()
+            })
             .collect();
         g.bench_function(format!("{}_1000_steps", kind.d4rl_name()), |b| {
             b.iter(|| {

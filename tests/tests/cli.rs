@@ -324,9 +324,25 @@ fn closed_stdout_pipe_ends_quietly() {
 fn generate_label_diagnose_pipeline() {
     let dir = tempfile::tempdir().unwrap();
     let ds = dir.path().join("hopper-medium.hdf5");
-    let o = run(&["datasets", "generate", "hopper", "--kind", "medium", "--steps", "3000", "--seed", "7", "--out", ds.to_str().unwrap()]);
+    let o = run(&[
+        "datasets",
+        "generate",
+        "hopper",
+        "--kind",
+        "medium",
+        "--steps",
+        "3000",
+        "--seed",
+        "7",
+        "--out",
+        ds.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", text(&o.stderr));
-    assert!(text(&o.stdout).contains("3000 transitions"), "{}", text(&o.stdout));
+    assert!(
+        text(&o.stdout).contains("3000 transitions"),
+        "{}",
+        text(&o.stdout)
+    );
     let o = run(&["inspect", ds.to_str().unwrap(), "--json"]);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["transitions"], 3000);
@@ -334,11 +350,36 @@ fn generate_label_diagnose_pipeline() {
     assert_eq!(v["metadata"]["metadata/algorithm"], "ARS-V2t linear");
 
     let prefs = dir.path().join("p.json");
-    let o = run(&["label", ds.to_str().unwrap(), "--groups", "3", "--rounds", "2", "--pairs", "100", "--segment-len", "20", "--noise", "none,mistake:0.3,reversal:0.2:0.5", "-o", prefs.to_str().unwrap()]);
+    let o = run(&[
+        "label",
+        ds.to_str().unwrap(),
+        "--groups",
+        "3",
+        "--rounds",
+        "2",
+        "--pairs",
+        "100",
+        "--segment-len",
+        "20",
+        "--noise",
+        "none,mistake:0.3,reversal:0.2:0.5",
+        "-o",
+        prefs.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", text(&o.stderr));
-    assert!(text(&o.stdout).contains("100 pairs, 3 groups × 2 rounds × 3 voters = 1800 votes"), "{}", text(&o.stdout));
+    assert!(
+        text(&o.stdout).contains("100 pairs, 3 groups × 2 rounds × 3 voters = 1800 votes"),
+        "{}",
+        text(&o.stdout)
+    );
 
-    let o = run(&["diagnose", prefs.to_str().unwrap(), "--dataset", ds.to_str().unwrap(), "--json"]);
+    let o = run(&[
+        "diagnose",
+        prefs.to_str().unwrap(),
+        "--dataset",
+        ds.to_str().unwrap(),
+        "--json",
+    ]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["set"]["votes"], 1800);
@@ -350,7 +391,18 @@ fn generate_label_diagnose_pipeline() {
     let o = run(&["datasets", "generate", "walker", "--out", "x.hdf5"]);
     assert_eq!(o.status.code(), Some(1));
     assert!(text(&o.stderr).contains("unknown environment \"walker\""));
-    let o = run(&["label", ds.to_str().unwrap(), "--noise", "reversal:2:0.5", "-o", prefs.to_str().unwrap()]);
+    let o = run(&[
+        "label",
+        ds.to_str().unwrap(),
+        "--noise",
+        "reversal:2:0.5",
+        "-o",
+        prefs.to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(1));
-    assert!(text(&o.stderr).contains("must lie in [0, 1]"), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stderr).contains("must lie in [0, 1]"),
+        "{}",
+        text(&o.stderr)
+    );
 }
