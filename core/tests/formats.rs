@@ -775,3 +775,41 @@ fn robomimic_bad_inputs() {
         "{e}"
     );
 }
+
+/// Regression: a child process spawned while this process had an HDF5 file open for
+/// writing inherits the descriptor with HDF5's exclusive lock (HDF5 does not set
+/// O_CLOEXEC); reading the finished file then failed with EAGAIN ("unable to lock file")
+/// until the child exited. Seen in CI between parallel tests.
+#[test]
+fn reading_ignores_a_lock_held_by_an_inherited_descriptor() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("locked.hdf5");
+    let f = hdf5::File::create(&p).unwrap();
+    let mut child = std::process::Command::new("sleep")
+        .arg("10")
+        .spawn()
+        .unwrap();
+    let m = |n: usize| ndarray::Array2::<f32>::zeros((4, n));
+    f.new_dataset_builder()
+        .with_data(&m(2))
+        .create("observations")
+        .unwrap();
+    f.new_dataset_builder()
+        .with_data(&m(1))
+        .create("actions")
+        .unwrap();
+    f.new_dataset_builder()
+        .with_data(&[0f32; 4])
+        .create("rewards")
+        .unwrap();
+    f.new_dataset_builder()
+        .with_data(&[false, false, false, true])
+        .create("terminals")
+        .unwrap();
+    f.close().unwrap();
+    let r = d4rl::read(&p, &Default::default());
+    child.kill().ok();
+    child.wait().ok();
+    let store = r.unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(store.len(), 4);
+}
