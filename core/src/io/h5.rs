@@ -48,11 +48,12 @@ pub fn open(path: &Path) -> ReadResult<File> {
     }
     // Read without HDF5's file lock: uapa only reads here, and a lock inherited by a child
     // process that was spawned while another thread had the file open (HDF5 does not set
-    // O_CLOEXEC) would otherwise make this open fail with EAGAIN.
-    hdf5::File::with_options()
+    // O_CLOEXEC) would otherwise make this open fail with EAGAIN. If this process already
+    // has the file open with locking (HDF5 then refuses other flags), open it as it is.
+    let unlocked = hdf5::File::with_options()
         .with_fapl(|p| p.file_locking(false))
-        .open(path)
-        .map_err(|e| ReadError::Open {
+        .open(path);
+    unlocked.or_else(|first| hdf5::File::open(path).map_err(|_| first)).map_err(|e| ReadError::Open {
         path: path.to_path_buf(),
         reason: format!("the HDF5 library refused it ({e})"),
         hint: "the file is probably truncated or corrupt: compare its size with the published one and download it again".into(),
