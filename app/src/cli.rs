@@ -163,8 +163,11 @@ Examples:
         #[arg(long, value_name = "FILE")]
         policies: Option<PathBuf>,
         /// Transitions to collect.
-        #[arg(long, default_value_t = 5000)]
+        #[arg(long, default_value_t = 5000, conflicts_with = "episodes")]
         steps: usize,
+        /// Collect this many whole episodes instead of a number of transitions.
+        #[arg(long)]
+        episodes: Option<usize>,
         /// Seed.
         #[arg(long, default_value_t = 42)]
         seed: u64,

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{anyhow, bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use uapa_core::annotators::{self, LabelSpec, Noise};
-use uapa_core::datasets::{self, DatasetKind, GenerateSpec, PolicySet};
+use uapa_core::datasets::{self, Budget, DatasetKind, GenerateSpec, PolicySet};
 use uapa_core::envs::ars::ArsConfig;
 use uapa_core::envs::rollout::mean_std;
 use uapa_core::envs::EnvKind;
@@ -93,6 +93,7 @@ pub fn datasets(cmd: DatasetsCmd) -> Result<()> {
         kind,
         policies,
         steps,
+        episodes,
         seed,
         batch,
         out,
@@ -101,9 +102,12 @@ pub fn datasets(cmd: DatasetsCmd) -> Result<()> {
     let kind = DatasetKind::parse(&kind).ok_or_else(|| {
         anyhow!("unknown kind {kind:?}: use random, medium, medium-replay, expert or medium-expert")
     })?;
-    if steps == 0 {
-        bail!("--steps must be at least 1");
-    }
+    let budget = match episodes {
+        Some(0) => bail!("--episodes must be at least 1"),
+        Some(n) => Budget::Episodes(n),
+        None if steps == 0 => bail!("--steps must be at least 1"),
+        None => Budget::Steps(steps),
+    };
     let set = if kind == DatasetKind::Random {
         None
     } else {
@@ -122,12 +126,19 @@ pub fn datasets(cmd: DatasetsCmd) -> Result<()> {
             );
         }
     }
-    let b = bar(steps as u64, "collect");
+    let b = match budget {
+        Budget::Steps(n) => bar(n as u64, "collect"),
+        Budget::Episodes(_) => {
+            let b = ProgressBar::new_spinner();
+            b.set_message("collecting episodes");
+            b
+        }
+    };
     let g = datasets::generate(
         &GenerateSpec {
             env,
             kind,
-            steps,
+            budget,
             seed,
             batch,
         },

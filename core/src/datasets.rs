@@ -164,12 +164,42 @@ pub struct GenerateSpec {
     pub env: EnvKind,
     /// Dataset kind.
     pub kind: DatasetKind,
-    /// Transitions to collect (D4RL: 1 M; the quick preset a few thousand).
-    pub steps: usize,
+    /// How much to collect.
+    pub budget: Budget,
     /// Seed.
     pub seed: u64,
     /// Environments stepped in lockstep.
     pub batch: usize,
+}
+
+/// How much data [`generate`] collects.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Budget {
+    /// Exactly this many transitions (D4RL: 1 M; the quick preset a few thousand); the last
+    /// episode is cut and ends as a time-out.
+    Steps(usize),
+    /// This many whole episodes.
+    Episodes(usize),
+}
+
+impl Budget {
+    /// Splits the budget into `n` nearly equal shares (the last takes the remainder).
+    fn split(self, n: usize) -> Vec<Budget> {
+        let (total, make): (usize, fn(usize) -> Budget) = match self {
+            Budget::Steps(t) => (t, Budget::Steps),
+            Budget::Episodes(t) => (t, Budget::Episodes),
+        };
+        let share = total / n;
+        (0..n)
+            .map(|i| {
+                make(if i + 1 == n {
+                    total - share * (n - 1)
+                } else {
+                    share
+                })
+            })
+            .collect()
+    }
 }
 
 /// A generated dataset and what went into it.
@@ -205,15 +235,19 @@ struct Runner<'a> {
 }
 
 impl Runner<'_> {
-    fn run(&mut self, policy: &dyn Policy, steps: usize, seed: u64) -> Result<Part, EnvError> {
+    fn run(&mut self, policy: &dyn Policy, budget: Budget, seed: u64) -> Result<Part, EnvError> {
+        let (episodes, max_steps) = match budget {
+            Budget::Steps(n) => (usize::MAX / 2, Some(n)),
+            Budget::Episodes(n) => (n.max(1), None),
+        };
         let base = self.done;
         let progress = &mut *self.progress;
         let c = collect_with(
             policy,
             &CollectSpec {
                 env: env_config(self.env),
-                episodes: usize::MAX / 2,
-                max_steps: Some(steps),
+                episodes,
+                max_steps,
                 batch: self.batch,
                 seed,
             },
@@ -267,7 +301,7 @@ pub fn generate(
         progress,
     };
     let (parts, used): (Vec<Part>, Vec<usize>) = match spec.kind {
-        DatasetKind::Random => (vec![r.run(&RandomPolicy, spec.steps, spec.seed)?], vec![]),
+        DatasetKind::Random => (vec![r.run(&RandomPolicy, spec.budget, spec.seed)?], vec![]),
         DatasetKind::Medium | DatasetKind::Expert => {
             let p = need()?;
             let k = if spec.kind == DatasetKind::Medium {
@@ -276,7 +310,7 @@ pub fn generate(
                 p.expert()
             };
             (
-                vec![r.run(&noisy(&p.checkpoints[k].policy), spec.steps, spec.seed)?],
+                vec![r.run(&noisy(&p.checkpoints[k].policy), spec.budget, spec.seed)?],
                 vec![k],
             )
         }
@@ -284,32 +318,23 @@ pub fn generate(
             let p = need()?;
             let upto = p.medium().max(1);
             let ks: Vec<usize> = (0..=upto).collect();
-            let share = spec.steps / ks.len();
             let mut parts = Vec::new();
-            for (i, &k) in ks.iter().enumerate() {
-                let n = if i + 1 == ks.len() {
-                    spec.steps - share * (ks.len() - 1)
-                } else {
-                    share
-                };
-                parts.push(r.run(
-                    &noisy(&p.checkpoints[k].policy),
-                    n,
-                    spec.seed.wrapping_add(1_000_000 * i as u64),
-                )?);
+            for (i, (&k, b)) in ks.iter().zip(spec.budget.split(ks.len())).enumerate() {
+                let seed = spec.seed.wrapping_add(1_000_000 * i as u64);
+                parts.push(r.run(&noisy(&p.checkpoints[k].policy), b, seed)?);
             }
             (parts, ks)
         }
         DatasetKind::MediumExpert => {
             let p = need()?;
             let (m, e) = (p.medium(), p.expert());
-            let half = spec.steps / 2;
+            let b = spec.budget.split(2);
             (
                 vec![
-                    r.run(&noisy(&p.checkpoints[m].policy), half, spec.seed)?,
+                    r.run(&noisy(&p.checkpoints[m].policy), b[0], spec.seed)?,
                     r.run(
                         &noisy(&p.checkpoints[e].policy),
-                        spec.steps - half,
+                        b[1],
                         spec.seed.wrapping_add(1_000_000),
                     )?,
                 ],

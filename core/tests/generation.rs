@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::Command;
 
 use uapa_core::annotators::{label, LabelSpec, Noise};
-use uapa_core::datasets::{generate, DatasetKind, GenerateSpec, PolicySet};
+use uapa_core::datasets::{generate, Budget, DatasetKind, GenerateSpec, PolicySet};
 use uapa_core::envs::ars::train;
 use uapa_core::envs::rollout::{collect, CollectSpec, RandomPolicy};
 use uapa_core::envs::{EnvKind, LocomotionConfig};
@@ -71,7 +71,7 @@ fn quick(
         &GenerateSpec {
             env,
             kind,
-            steps,
+            budget: Budget::Steps(steps),
             seed: 42,
             batch,
         },
@@ -309,4 +309,50 @@ fn mistake_and_perfect_teachers() {
     assert!(b.tally(None).tie > a.tally(None).tie);
     assert!(Noise::parse("reversal:1.5:0.5").is_err());
     assert!(Noise::parse("bogus").is_err());
+}
+
+#[test]
+fn stochastic_myopic_and_skip_teachers() {
+    // Boltzmann voters err more at a higher temperature.
+    let (cold, _, store) = labelled("stochastic:1:1", 400);
+    let (hot, _, _) = labelled("stochastic:3:3", 400);
+    let (rc, _, _) = measured_reversal(&cold, &store);
+    let (rh, _, _) = measured_reversal(&hot, &store);
+    assert!(rc > 0.0 && rh > rc, "T=1: {rc}, T=3: {rh}");
+    // A discount of 1 is the undiscounted return: no errors; a short horizon makes some.
+    let (far, _, _) = labelled("myopic:1:1", 300);
+    assert_eq!(measured_reversal(&far, &store).0, 0.0);
+    let (near, _, _) = labelled("myopic:0.5:0.5", 300);
+    assert!(measured_reversal(&near, &store).0 > 0.0);
+    // Skip: pairs whose two segments both lie below the median are skipped, about ¼ of them.
+    let (_, stats, _) = labelled("skip:0.5", 2000);
+    let skipped: u64 = stats.skipped.iter().flatten().sum();
+    let cast: u64 = stats.votes.iter().flatten().sum();
+    let frac = skipped as f64 / (skipped + cast) as f64;
+    assert!((frac - 0.25).abs() < 0.05, "skipped {frac}");
+}
+
+#[test]
+fn hopper_v2_rule_pays_the_healthy_reward_on_the_final_step() {
+    use uapa_core::envs::{Env, HopperRule, Locomotion};
+    let run = |rule| {
+        let mut cfg = LocomotionConfig::new(EnvKind::Hopper);
+        cfg.hopper_rule = rule;
+        let mut env = Locomotion::new(cfg).unwrap();
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(3);
+        env.reset(&mut rng);
+        let mut rewards = Vec::new();
+        loop {
+            let s = env.step(&[1.0, -1.0, 1.0]);
+            rewards.push(s.reward);
+            if s.terminated {
+                return rewards;
+            }
+        }
+    };
+    let (v5, v2) = (run(HopperRule::V5), run(HopperRule::V2));
+    assert_eq!(v5.len(), v2.len());
+    let n = v5.len();
+    assert_eq!(&v5[..n - 1], &v2[..n - 1]);
+    assert_eq!(v2[n - 1] - v5[n - 1], 1.0);
 }
