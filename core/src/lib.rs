@@ -15,6 +15,7 @@ pub mod envs;
 pub mod frames;
 pub mod inspect;
 pub mod io;
+pub mod policy;
 pub mod prefs;
 pub mod sim;
 pub mod store;

@@ -1,0 +1,115 @@
+//! DDPM training loss and DDPM / DDIM samplers over an ε-network.
+//!
+//! All randomness (diffusion steps, noise) comes from a ChaCha8 stream on the host, so a
+//! seed gives the same numbers on every backend.
+
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use super::mlp::EpsMlp;
+use super::schedule::Schedule;
+
+/// Standard-normal noise of `shape` from `rng`.
+pub fn normal(rng: &mut ChaCha8Rng, shape: [usize; 3], device: &Device) -> Tensor<3> {
+    let n = shape.iter().product();
+    let v: Vec<f32> = (0..n).map(|_| StandardNormal.sample(rng)).collect();
+    Tensor::from_data(TensorData::new(v, shape), device)
+}
+
+fn per_item(v: Vec<f32>, device: &Device) -> Tensor<3> {
+    let b = v.len();
+    Tensor::from_data(TensorData::new(v, [b, 1, 1]), device)
+}
+
+/// Draws x_t ~ q(x_t | x_0) = N(√ᾱ_t x_0, (1 − ᾱ_t) I) with the given noise, per item.
+///
+/// Shapes: `x0`, `eps` `[B, H, A]`, `t` B steps → `[B, H, A]`.
+pub fn q_sample(s: &Schedule, x0: Tensor<3>, t: &[usize], eps: Tensor<3>) -> Tensor<3> {
+    let device = x0.device();
+    let (ca, cb): (Vec<f32>, Vec<f32>) = t
+        .iter()
+        .map(|&ti| {
+            let (x, y) = s.q_coefficients(ti);
+            (x as f32, y as f32)
+        })
+        .unzip();
+    x0 * per_item(ca, &device) + eps * per_item(cb, &device)
+}
+
+/// The ε-prediction loss ‖ε − ε_θ(√ᾱ_t x_0 + √(1 − ᾱ_t) ε, t)‖² averaged over elements, with
+/// t uniform in 0 … T−1 per item.
+///
+/// Shapes: `x0` `[B, H, A]` (normalised to [−1, 1]), `cond` `[B, To, O]` → scalar `[1]`.
+pub fn ddpm_loss(
+    model: &EpsMlp,
+    s: &Schedule,
+    x0: Tensor<3>,
+    cond: Tensor<3>,
+    rng: &mut ChaCha8Rng,
+) -> Tensor<1> {
+    let [b, h, a] = x0.dims();
+    let device = x0.device();
+    let t: Vec<usize> = (0..b).map(|_| rng.random_range(0..s.len())).collect();
+    let eps = normal(rng, [b, h, a], &device);
+    let xt = q_sample(s, x0, &t, eps.clone());
+    let pred = model.forward(xt, &t, cond);
+    (pred - eps).powf_scalar(2.0).mean()
+}
+
+/// Samples action chunks with the full DDPM chain (T steps, fixed-small variance, x̂_0
+/// clipped to [−1, 1]).
+///
+/// Shapes: `cond` `[B, To, O]` → `[B, H, A]` with (H, A) = `shape`.
+pub fn sample_ddpm(
+    model: &EpsMlp,
+    s: &Schedule,
+    cond: Tensor<3>,
+    shape: (usize, usize),
+    seed: u64,
+) -> Tensor<3> {
+    let [b, _, _] = cond.dims();
+    let device = cond.device();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut x = normal(&mut rng, [b, shape.0, shape.1], &device);
+    for t in (0..s.len()).rev() {
+        let eps = model.forward(x.clone(), &vec![t; b], cond.clone());
+        let ab = s.alphas_cumprod[t];
+        let x0 = ((x.clone() - eps * (1.0 - ab).sqrt() as f32) / ab.sqrt() as f32).clamp(-1.0, 1.0);
+        let (c0, ct, sigma) = s.ddpm_coefficients(t);
+        x = x0 * c0 as f32 + x * ct as f32;
+        if sigma > 0.0 {
+            x = x + normal(&mut rng, [b, shape.0, shape.1], &device) * sigma as f32;
+        }
+    }
+    x
+}
+
+/// Samples action chunks with deterministic DDIM (η = 0) over `steps` steps. x̂_0 is clipped
+/// to [−1, 1] and ε re-derived from the clipped x̂_0, so the update stays consistent.
+///
+/// Shapes: `cond` `[B, To, O]` → `[B, H, A]`.
+pub fn sample_ddim(
+    model: &EpsMlp,
+    s: &Schedule,
+    cond: Tensor<3>,
+    shape: (usize, usize),
+    steps: usize,
+    seed: u64,
+) -> Tensor<3> {
+    let [b, _, _] = cond.dims();
+    let device = cond.device();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut x = normal(&mut rng, [b, shape.0, shape.1], &device);
+    let ts = s.ddim_timesteps(steps);
+    for (i, &t) in ts.iter().enumerate() {
+        let eps = model.forward(x.clone(), &vec![t; b], cond.clone());
+        let ab = s.alphas_cumprod[t];
+        let x0 = ((x.clone() - eps * (1.0 - ab).sqrt() as f32) / ab.sqrt() as f32).clamp(-1.0, 1.0);
+        let eps = (x - x0.clone() * ab.sqrt() as f32) / (1.0 - ab).sqrt() as f32;
+        let ab_prev = ts.get(i + 1).map_or(1.0, |&tp| s.alphas_cumprod[tp]);
+        x = x0 * ab_prev.sqrt() as f32 + eps * (1.0 - ab_prev).sqrt() as f32;
+    }
+    x
+}

@@ -1,0 +1,8 @@
+//! Diffusion policies (Chi et al.'s settings, which the paper keeps): noise schedules,
+//! ε-networks in burn, the DDPM loss and DDPM / DDIM samplers.
+
+pub mod diffusion;
+pub mod mlp;
+pub mod schedule;
+
+pub use schedule::Schedule;

@@ -1,0 +1,146 @@
+//! Diffusion policy building blocks: q(x_t | x_0) statistics, a bimodal target that a
+//! diffusion model must reproduce (the reason diffusion policies are used), save → load.
+
+use burn::module::Module;
+use burn::optim::{AdamWConfig, GradientsParams};
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use uapa_core::policy::diffusion::{ddpm_loss, normal, q_sample, sample_ddim, sample_ddpm};
+use uapa_core::policy::mlp::{step_embedding, EpsMlp, EpsMlpConfig};
+use uapa_core::policy::Schedule;
+
+fn values(t: Tensor<3>) -> Vec<f32> {
+    t.into_data().try_to_vec::<f32>().unwrap()
+}
+
+#[test]
+fn q_sample_has_the_closed_form_moments() {
+    let device = Device::flex();
+    let s = Schedule::squared_cosine(100);
+    let n = 20_000;
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let x0 = Tensor::from_data(TensorData::new(vec![0.5f32; n], [n, 1, 1]), &device);
+    let eps = normal(&mut rng, [n, 1, 1], &device);
+    for t in [0usize, 30, 70, 99] {
+        let v = values(q_sample(&s, x0.clone(), &vec![t; n], eps.clone()));
+        let m = v.iter().map(|&x| x as f64).sum::<f64>() / n as f64;
+        let var = v.iter().map(|&x| (x as f64 - m).powi(2)).sum::<f64>() / n as f64;
+        let ab = s.alphas_cumprod[t];
+        let (want_m, want_v) = (ab.sqrt() * 0.5, 1.0 - ab);
+        // 5 standard errors of the mean and of the variance.
+        assert!(
+            (m - want_m).abs() < 5.0 * (want_v / n as f64).sqrt() + 1e-6,
+            "t={t}: mean {m} vs {want_m}"
+        );
+        assert!(
+            (var - want_v).abs() < 5.0 * want_v * (2.0 / n as f64).sqrt() + 1e-9,
+            "t={t}: var {var} vs {want_v}"
+        );
+    }
+}
+
+#[test]
+fn step_embedding_is_sinusoidal() {
+    let device = Device::flex();
+    let e = step_embedding(&[0, 7], 8, &device)
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    // t = 0: sines 0, cosines 1.
+    assert_eq!(&e[..8], &[0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0]);
+    // t = 7, k = 0: sin 7, cos 7.
+    assert!((e[8] - 7f32.sin()).abs() < 1e-6 && (e[12] - 7f32.cos()).abs() < 1e-6);
+}
+
+fn train_bimodal(seed: u64, steps: usize) -> (EpsMlp, Vec<f32>) {
+    let device = Device::flex().autodiff();
+    let cfg = EpsMlpConfig::new(1, 1, 1, 1)
+        .with_hidden(128)
+        .with_layers(3);
+    let mut model = cfg.init_seeded(&device, seed);
+    let mut opt = AdamWConfig::new().with_weight_decay(0.0).init();
+    let s = Schedule::squared_cosine(100);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let b = 256;
+    let mut losses = Vec::new();
+    for _ in 0..steps {
+        // Two modes at ±0.6, equally likely (alternating items), with a little spread.
+        let x: Vec<f32> = (0..b)
+            .map(|i| {
+                let z: f32 =
+                    rand_distr::Distribution::sample(&rand_distr::StandardNormal, &mut rng);
+                if i % 2 == 0 {
+                    0.6 + 0.03 * z
+                } else {
+                    -0.6 + 0.03 * z
+                }
+            })
+            .collect();
+        let x0 = Tensor::from_data(TensorData::new(x, [b, 1, 1]), &device);
+        let cond = Tensor::zeros([b, 1, 1], &device);
+        let loss = ddpm_loss(&model, &s, x0, cond, &mut rng);
+        losses.push(loss.clone().into_scalar::<f32>());
+        let g = GradientsParams::from_grads(loss.backward(), &model);
+        model = opt.step(1e-3, model, g);
+    }
+    (model, losses)
+}
+
+#[test]
+fn a_bimodal_target_is_sampled_in_both_modes() {
+    let (model, losses) = train_bimodal(42, 1500);
+    let early: f32 = losses[..50].iter().sum::<f32>() / 50.0;
+    let late: f32 = losses[losses.len() - 50..].iter().sum::<f32>() / 50.0;
+    assert!(late < 0.6 * early, "loss {early} -> {late}");
+    let s = Schedule::squared_cosine(100);
+    let device = Device::flex();
+    let model = model.valid();
+    let n = 400;
+    let cond = Tensor::zeros([n, 1, 1], &device);
+    for (name, x) in [
+        (
+            "ddpm",
+            values(sample_ddpm(&model, &s, cond.clone(), (1, 1), 7)),
+        ),
+        (
+            "ddim",
+            values(sample_ddim(&model, &s, cond.clone(), (1, 1), 10, 7)),
+        ),
+    ] {
+        let hi = x.iter().filter(|&&v| (v - 0.6).abs() < 0.2).count();
+        let lo = x.iter().filter(|&&v| (v + 0.6).abs() < 0.2).count();
+        let mid = x.iter().filter(|&&v| v.abs() < 0.25).count();
+        assert!(
+            hi > n / 4 && lo > n / 4,
+            "{name}: {hi} near +0.6, {lo} near -0.6 of {n}"
+        );
+        assert!(mid < n / 10, "{name}: {mid} samples between the modes");
+    }
+    // Same seed, same samples.
+    assert_eq!(
+        values(sample_ddim(&model, &s, cond.clone(), (1, 1), 10, 7)),
+        values(sample_ddim(&model, &s, cond, (1, 1), 10, 7))
+    );
+}
+
+#[test]
+fn training_is_deterministic_and_save_load_keeps_outputs() {
+    let (m1, l1) = train_bimodal(3, 20);
+    let (_, l2) = train_bimodal(3, 20);
+    assert_eq!(l1, l2, "same seed, same loss curve");
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("eps.bpk");
+    let device = Device::flex();
+    let m1 = m1.valid();
+    let x = Tensor::from_data(TensorData::new(vec![0.1f32, -0.4, 0.9], [3, 1, 1]), &device);
+    let c = Tensor::zeros([3, 1, 1], &device);
+    let before = values(m1.forward(x.clone(), &[5, 50, 95], c.clone()));
+    m1.save_file(&p).unwrap();
+    let fresh = EpsMlpConfig::new(1, 1, 1, 1)
+        .with_hidden(128)
+        .with_layers(3)
+        .init(&device);
+    let loaded = fresh.load_file(&p);
+    assert_eq!(values(loaded.forward(x, &[5, 50, 95], c)), before);
+}
