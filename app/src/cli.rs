@@ -110,6 +110,61 @@ Examples:
   uapa label hopper-medium-replay-uapa.hdf5 --groups 4 --rounds 4 --noise reversal:0.2:0.5 --seed 42 -o prefs.json
   uapa label data.hdf5 --groups 3 --noise none,mistake:0.2,stochastic -o mixed.json")]
     Label(LabelArgs),
+    /// Behaviour cloning of a diffusion policy (the reference policy π_ref of Algorithm 1).
+    #[command(after_help = "\
+Writes a run directory: config.toml, metrics.jsonl (appended while training), status.json,
+checkpoints/final.{bpk,json} and, with --eval-episodes, eval.json.
+
+Examples:
+  uapa bc --dataset hopper-medium-uapa.hdf5 --env hopper --out runs/hopper-bc
+  uapa bc --dataset halfcheetah-medium-uapa.hdf5 --env halfcheetah --steps 20000 --out runs/hc-bc")]
+    Bc(BcArgs),
+    /// Evaluate a trained policy in MuJoCo (receding-horizon chunks, DDIM sampling).
+    #[command(after_help = "\
+Examples:
+  uapa eval runs/hopper-bc --env hopper --episodes 10 --seed 42")]
+    Eval {
+        /// A run directory written by `uapa bc`.
+        run: PathBuf,
+        /// halfcheetah or hopper.
+        #[arg(long)]
+        env: String,
+        /// Episodes.
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+        /// Seed.
+        #[arg(long, default_value_t = 42)]
+        seed: u64,
+    },
+}
+
+/// Arguments of `uapa bc`.
+#[derive(Debug, clap::Args)]
+pub struct BcArgs {
+    /// A D4RL-layout dataset.
+    #[arg(long, value_name = "HDF5")]
+    pub dataset: PathBuf,
+    /// The environment the data comes from (for evaluation): halfcheetah or hopper.
+    #[arg(long)]
+    pub env: String,
+    /// Run directory to write.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Optimiser steps (the quick preset: 2000).
+    #[arg(long, default_value_t = 2000)]
+    pub steps: usize,
+    /// Batch size.
+    #[arg(long, default_value_t = 256)]
+    pub batch: usize,
+    /// Peak learning rate.
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f64,
+    /// Seed.
+    #[arg(long, default_value_t = 42)]
+    pub seed: u64,
+    /// Evaluate this many episodes after training (0: skip).
+    #[arg(long, default_value_t = 5)]
+    pub eval_episodes: usize,
 }
 
 /// `uapa policies …`.

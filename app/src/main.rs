@@ -6,6 +6,7 @@ mod out;
 mod diagnose;
 mod generate;
 mod render;
+mod train;
 
 use std::process::ExitCode;
 
@@ -137,5 +138,12 @@ fn run(cli: Cli) -> Result<()> {
         Command::Policies(cmd) => generate::policies(cmd),
         Command::Datasets(cmd) => generate::datasets(cmd),
         Command::Label(args) => generate::label(args),
+        Command::Bc(args) => train::bc(args),
+        Command::Eval {
+            run,
+            env,
+            episodes,
+            seed,
+        } => train::eval(&run, &env, episodes, seed),
     }
 }

@@ -144,3 +144,39 @@ fn training_is_deterministic_and_save_load_keeps_outputs() {
     let loaded = fresh.load_file(&p);
     assert_eq!(values(loaded.forward(x, &[5, 50, 95], c)), before);
 }
+
+/// The quick preset trains on a generated Hopper dataset and evaluates in MuJoCo in seconds,
+/// well above the random policy (return ≈ 18).
+#[test]
+fn bc_quick_preset_trains_and_evaluates() {
+    use uapa_core::datasets::{generate, Budget, DatasetKind, GenerateSpec, PolicySet};
+    use uapa_core::envs::EnvKind;
+    use uapa_core::policy::bc::{evaluate, lr_at, train_bc, BcConfig};
+    let p = PolicySet::load(
+        &std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../datasets/policies/hopper.json"),
+    )
+    .unwrap();
+    let spec = GenerateSpec {
+        env: EnvKind::Hopper,
+        kind: DatasetKind::Medium,
+        budget: Budget::Steps(5000),
+        seed: 42,
+        batch: 8,
+    };
+    let g = generate(&spec, Some(&p), &mut |_| {}).unwrap();
+    let cfg = BcConfig::new().with_steps(300).with_warmup(30);
+    assert!((lr_at(&cfg, 29) - 1e-3).abs() < 1e-12 && lr_at(&cfg, 299) < 1e-5);
+    let mut losses = Vec::new();
+    let pol = train_bc(&g.store, &cfg, |_, l| losses.push(l));
+    assert!(losses.iter().all(|l| l.is_finite()));
+    assert!(losses[280..].iter().sum::<f32>() < 0.5 * losses[..20].iter().sum::<f32>());
+    let e = evaluate(&pol, EnvKind::Hopper, 3, 7).unwrap();
+    assert_eq!(e.returns.len(), 3);
+    assert!(e.mean > 100.0, "BC return {} (random ≈ 18)", e.mean);
+    // Evaluation is deterministic given the seed.
+    assert_eq!(
+        evaluate(&pol, EnvKind::Hopper, 3, 7).unwrap().returns,
+        e.returns
+    );
+}

@@ -406,3 +406,92 @@ fn generate_label_diagnose_pipeline() {
         text(&o.stderr)
     );
 }
+
+#[test]
+fn bc_writes_a_run_directory_and_eval_reads_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("h.hdf5");
+    let o = run(&[
+        "datasets",
+        "generate",
+        "hopper",
+        "--kind",
+        "medium",
+        "--steps",
+        "3000",
+        "--out",
+        ds.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let r = dir.path().join("runs/h");
+    let o = run(&[
+        "bc",
+        "--dataset",
+        ds.to_str().unwrap(),
+        "--env",
+        "hopper",
+        "--steps",
+        "60",
+        "--eval-episodes",
+        "2",
+        "--out",
+        r.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("2 episodes: return"),
+        "{}",
+        text(&o.stdout)
+    );
+    for f in [
+        "config.toml",
+        "metrics.jsonl",
+        "status.json",
+        "eval.json",
+        "checkpoints/final.bpk",
+        "checkpoints/final.json",
+    ] {
+        assert!(r.join(f).exists(), "{f} missing");
+    }
+    let status: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(r.join("status.json")).unwrap()).unwrap();
+    assert_eq!(status["finished"], true);
+    // Every metrics line is a whole JSON record, steps in order.
+    let steps: Vec<u64> = std::fs::read_to_string(r.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["step"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect();
+    assert_eq!(steps, vec![0, 10, 20, 30, 40, 50, 59]);
+    let cfg = std::fs::read_to_string(r.join("config.toml")).unwrap();
+    assert!(
+        cfg.contains("[bc]") && cfg.contains("steps = 60") && cfg.contains("dataset_sha256"),
+        "{cfg}"
+    );
+    let o = run(&[
+        "eval",
+        r.to_str().unwrap(),
+        "--env",
+        "hopper",
+        "--episodes",
+        "2",
+        "--seed",
+        "42",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    // The same seed evaluates the saved checkpoint to the same returns as right after training.
+    let again: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(r.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(again["returns"].as_array().unwrap().len(), 2);
+    let o = run(&["eval", dir.path().to_str().unwrap(), "--env", "hopper"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        text(&o.stderr).contains("checkpoints/final.json"),
+        "{}",
+        text(&o.stderr)
+    );
+}

@@ -1,0 +1,136 @@
+//! `uapa bc` and `uapa eval`.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{anyhow, bail, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use uapa_core::envs::EnvKind;
+use uapa_core::inspect::{self, Loaded};
+use uapa_core::policy::bc::{evaluate, lr_at, train_bc, BcConfig};
+use uapa_core::run::{Metric, RunDir, Status};
+
+use crate::cli::BcArgs;
+
+fn env_kind(s: &str) -> Result<EnvKind> {
+    EnvKind::parse(s).ok_or_else(|| anyhow!("unknown environment {s:?}: use halfcheetah or hopper"))
+}
+
+/// `uapa bc`.
+pub fn bc(a: BcArgs) -> Result<()> {
+    let env = env_kind(&a.env)?;
+    let Loaded::Store { store, .. } = inspect::load(&a.dataset)? else {
+        bail!("{} holds labels, not a dataset", a.dataset.display());
+    };
+    if store.is_empty() {
+        bail!("{} has no transitions", a.dataset.display());
+    }
+    let cfg = BcConfig::new()
+        .with_steps(a.steps)
+        .with_batch(a.batch)
+        .with_lr(a.lr)
+        .with_seed(a.seed)
+        .with_warmup(100.min(a.steps / 10));
+    let run = RunDir::create(&a.out)?;
+    let sha = store
+        .provenance
+        .as_ref()
+        .and_then(|p| p.sha256.clone())
+        .unwrap_or_default();
+    run.write_config(&cfg, &a.dataset, &sha)?;
+    run.write_status(&Status {
+        phase: "train".into(),
+        step: 0,
+        of: cfg.steps,
+        finished: false,
+    })?;
+    let bar = ProgressBar::new(cfg.steps as u64);
+    bar.set_style(
+        ProgressStyle::with_template("bc [{bar:30}] {pos}/{len} {msg} ({per_sec}, eta {eta})")
+            .expect("template")
+            .progress_chars("=> "),
+    );
+    let t0 = Instant::now();
+    let mut err = None;
+    let policy = train_bc(&store, &cfg, |step, loss| {
+        bar.set_position(step as u64 + 1);
+        if step % 10 == 0 || step + 1 == cfg.steps {
+            bar.set_message(format!("loss {loss:.4}"));
+            let m = Metric {
+                step,
+                round: 0,
+                loss: loss as f64,
+                lr: lr_at(&cfg, step),
+                steps_per_s: (step + 1) as f64 / t0.elapsed().as_secs_f64(),
+            };
+            if let Err(e) = run.append_metric(&m).and_then(|_| {
+                run.write_status(&Status {
+                    phase: "train".into(),
+                    step: step + 1,
+                    of: cfg.steps,
+                    finished: false,
+                })
+            }) {
+                err.get_or_insert(e);
+            }
+        }
+        if !loss.is_finite() {
+            err.get_or_insert(uapa_core::ReadError::Value {
+                path: a.out.clone(),
+                key: "loss".into(),
+                detail: format!("training diverged: loss is {loss} at step {step}"),
+                hint: "lower --lr".into(),
+            });
+        }
+    });
+    bar.finish_and_clear();
+    if let Some(e) = err {
+        return Err(e.into());
+    }
+    run.save_policy(&policy)?;
+    crate::outln!(
+        "trained {} steps in {:.1} s; run in {}",
+        cfg.steps,
+        t0.elapsed().as_secs_f64(),
+        a.out.display()
+    );
+    if a.eval_episodes > 0 {
+        run.write_status(&Status {
+            phase: "eval".into(),
+            step: cfg.steps,
+            of: cfg.steps,
+            finished: false,
+        })?;
+        eval_run(&run, env, a.eval_episodes, a.seed)?;
+    }
+    run.write_status(&Status {
+        phase: "done".into(),
+        step: cfg.steps,
+        of: cfg.steps,
+        finished: true,
+    })?;
+    Ok(())
+}
+
+fn eval_run(run: &RunDir, env: EnvKind, episodes: usize, seed: u64) -> Result<()> {
+    let policy = run.load_policy()?;
+    let e = evaluate(&policy, env, episodes, seed)?;
+    let p = run.path.join("eval.json");
+    uapa_core::io::write_atomic(&p, &serde_json::to_vec_pretty(&e)?)?;
+    crate::outln!(
+        "{} episodes: return {:.1} ± {:.1} (D4RL normalised {:.1})",
+        episodes,
+        e.mean,
+        e.std,
+        e.normalised
+    );
+    Ok(())
+}
+
+/// `uapa eval`.
+pub fn eval(run: &Path, env: &str, episodes: usize, seed: u64) -> Result<()> {
+    if episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    eval_run(&RunDir::open(run)?, env_kind(env)?, episodes, seed)
+}

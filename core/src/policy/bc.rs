@@ -1,0 +1,325 @@
+//! Behaviour cloning of a diffusion policy on windowed chunks of a trajectory store, and
+//! its evaluation in MuJoCo with receding-horizon execution of action chunks.
+//!
+//! Windows follow Chi et al.: for time s of an episode the condition is observations
+//! s−To+1 … s and the target chunk is actions s−To+1 … s−To+H (indices clamped to the
+//! episode, i.e. the first observation and the last action are repeated at the edges). At
+//! run time the policy executes actions To−1 … To−2+Ta of each sampled chunk, then replans.
+//! Observations and actions are min–max normalised to [−1, 1] per dimension.
+
+use burn::config::Config;
+use burn::module::Module;
+use burn::optim::{AdamWConfig, GradientsParams};
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::diffusion::{ddpm_loss, sample_ddim};
+use super::mlp::{EpsMlp, EpsMlpConfig};
+use super::schedule::Schedule;
+use crate::envs::locomotion::EnvError;
+use crate::envs::{Env, EnvKind, Locomotion, LocomotionConfig};
+use crate::store::{Matrix, TrajectoryStore};
+
+/// Per-dimension min–max normaliser to [−1, 1].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Normalizer {
+    /// Minimum per dimension.
+    pub lo: Vec<f32>,
+    /// Maximum per dimension.
+    pub hi: Vec<f32>,
+}
+
+impl Normalizer {
+    /// Fits on the rows of `m`.
+    pub fn fit(m: &Matrix<f32>) -> Self {
+        let mut lo = vec![f32::INFINITY; m.cols];
+        let mut hi = vec![f32::NEG_INFINITY; m.cols];
+        for r in 0..m.rows {
+            for (j, &x) in m.row(r).iter().enumerate() {
+                lo[j] = lo[j].min(x);
+                hi[j] = hi[j].max(x);
+            }
+        }
+        Normalizer { lo, hi }
+    }
+
+    /// The range of dimension `j`, or `None` when it is (nearly) constant: such a dimension
+    /// maps to 0 instead of dividing by zero.
+    fn range(&self, j: usize) -> Option<f32> {
+        let r = self.hi[j] - self.lo[j];
+        (r > 1e-6).then_some(r)
+    }
+
+    /// Appends `x` mapped into [−1, 1] to `out`.
+    pub fn normalize(&self, x: &[f32], out: &mut Vec<f32>) {
+        out.extend(x.iter().enumerate().map(|(j, &v)| match self.range(j) {
+            Some(r) => 2.0 * (v - self.lo[j]) / r - 1.0,
+            None => 0.0,
+        }));
+    }
+
+    /// Maps a normalised value of dimension `j` back.
+    pub fn denormalize(&self, j: usize, v: f32) -> f32 {
+        match self.range(j) {
+            Some(r) => (v + 1.0) / 2.0 * r + self.lo[j],
+            None => self.lo[j],
+        }
+    }
+}
+
+/// Settings of BC training (the quick preset by default).
+#[derive(Config, Debug, PartialEq)]
+pub struct BcConfig {
+    /// Action chunk length H.
+    #[config(default = 8)]
+    pub horizon: usize,
+    /// Observation steps To.
+    #[config(default = 2)]
+    pub obs_steps: usize,
+    /// Executed action steps Ta.
+    #[config(default = 4)]
+    pub act_steps: usize,
+    /// Hidden width of the MLP ε-net.
+    #[config(default = 256)]
+    pub hidden: usize,
+    /// Hidden layers.
+    #[config(default = 3)]
+    pub layers: usize,
+    /// Training diffusion steps T.
+    #[config(default = 100)]
+    pub diffusion_steps: usize,
+    /// DDIM steps at evaluation.
+    #[config(default = 10)]
+    pub ddim_steps: usize,
+    /// Batch size.
+    #[config(default = 256)]
+    pub batch: usize,
+    /// Optimiser steps.
+    #[config(default = 2000)]
+    pub steps: usize,
+    /// Peak learning rate (AdamW).
+    #[config(default = 1e-3)]
+    pub lr: f64,
+    /// Linear warm-up steps before the cosine decay.
+    #[config(default = 100)]
+    pub warmup: usize,
+    /// AdamW weight decay.
+    #[config(default = 1e-6)]
+    pub weight_decay: f64,
+    /// Seed of weights, batches and noise.
+    #[config(default = 42)]
+    pub seed: u64,
+}
+
+/// Learning rate at `step`: linear warm-up to `lr`, then cosine decay to 0.
+pub fn lr_at(cfg: &BcConfig, step: usize) -> f64 {
+    if step < cfg.warmup {
+        cfg.lr * (step + 1) as f64 / cfg.warmup as f64
+    } else {
+        let p = (step - cfg.warmup) as f64 / (cfg.steps.saturating_sub(cfg.warmup)).max(1) as f64;
+        cfg.lr * 0.5 * (1.0 + (std::f64::consts::PI * p.min(1.0)).cos())
+    }
+}
+
+/// A trained diffusion policy with its normalisers.
+#[derive(Debug, Clone)]
+pub struct DiffusionPolicy {
+    /// Settings it was trained with.
+    pub config: BcConfig,
+    /// The ε-net.
+    pub model: EpsMlp,
+    /// Observation normaliser.
+    pub obs_norm: Normalizer,
+    /// Action normaliser.
+    pub act_norm: Normalizer,
+    /// Observation width.
+    pub obs_dim: usize,
+    /// Action width.
+    pub act_dim: usize,
+}
+
+/// Windowed training data: (condition `[N, To, O]`, chunk `[N, H, A]`), normalised.
+pub struct Windows {
+    /// Normalised observations, `N · To · O`.
+    pub obs: Vec<f32>,
+    /// Normalised actions, `N · H · A`.
+    pub act: Vec<f32>,
+    /// Number of windows N.
+    pub n: usize,
+}
+
+/// Cuts every episode of `store` into one window per time step.
+pub fn windows(
+    store: &TrajectoryStore,
+    cfg: &BcConfig,
+    on: &Normalizer,
+    an: &Normalizer,
+) -> Windows {
+    let (to, h) = (cfg.obs_steps, cfg.horizon);
+    let (mut obs, mut act, mut n) = (Vec::new(), Vec::new(), 0);
+    for e in &store.episodes {
+        for s in 0..e.len {
+            let first = s as isize - to as isize + 1;
+            for k in 0..to {
+                let t = (first + k as isize).clamp(0, e.len as isize - 1) as usize;
+                on.normalize(store.observations.row(e.start + t), &mut obs);
+            }
+            for k in 0..h {
+                let t = (first + k as isize).clamp(0, e.len as isize - 1) as usize;
+                an.normalize(store.actions.row(e.start + t), &mut act);
+            }
+            n += 1;
+        }
+    }
+    Windows { obs, act, n }
+}
+
+/// Trains a diffusion policy by behaviour cloning; `progress(step, loss)` after every step.
+pub fn train_bc(
+    store: &TrajectoryStore,
+    cfg: &BcConfig,
+    mut progress: impl FnMut(usize, f32),
+) -> DiffusionPolicy {
+    let device = Device::flex().autodiff();
+    let (od, ad) = (store.obs_dim(), store.act_dim());
+    let on = Normalizer::fit(&store.observations);
+    let an = Normalizer::fit(&store.actions);
+    let w = windows(store, cfg, &on, &an);
+    let net = EpsMlpConfig::new(ad, cfg.horizon, od, cfg.obs_steps)
+        .with_hidden(cfg.hidden)
+        .with_layers(cfg.layers);
+    let mut model = net.init_seeded(&device, cfg.seed);
+    let mut opt = AdamWConfig::new()
+        .with_weight_decay(cfg.weight_decay as f32)
+        .init();
+    let s = Schedule::squared_cosine(cfg.diffusion_steps);
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xBC);
+    let (oc, ac) = (cfg.obs_steps * od, cfg.horizon * ad);
+    for step in 0..cfg.steps {
+        let (mut bo, mut ba) = (
+            Vec::with_capacity(cfg.batch * oc),
+            Vec::with_capacity(cfg.batch * ac),
+        );
+        for _ in 0..cfg.batch {
+            let i = rng.random_range(0..w.n);
+            bo.extend_from_slice(&w.obs[i * oc..(i + 1) * oc]);
+            ba.extend_from_slice(&w.act[i * ac..(i + 1) * ac]);
+        }
+        let cond = Tensor::from_data(TensorData::new(bo, [cfg.batch, cfg.obs_steps, od]), &device);
+        let x0 = Tensor::from_data(TensorData::new(ba, [cfg.batch, cfg.horizon, ad]), &device);
+        let loss = ddpm_loss(&model, &s, x0, cond, &mut rng);
+        let lv = loss.clone().into_scalar::<f32>();
+        let g = GradientsParams::from_grads(loss.backward(), &model);
+        model = opt.step(lr_at(cfg, step), model, g);
+        progress(step, lv);
+    }
+    DiffusionPolicy {
+        config: cfg.clone(),
+        model: model.valid(),
+        obs_norm: on,
+        act_norm: an,
+        obs_dim: od,
+        act_dim: ad,
+    }
+}
+
+/// Evaluation result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Evaluation {
+    /// Episode returns.
+    pub returns: Vec<f64>,
+    /// Mean return.
+    pub mean: f64,
+    /// Standard deviation of the returns.
+    pub std: f64,
+    /// D4RL normalised score of the mean.
+    pub normalised: f64,
+}
+
+/// Rolls the policy out for `episodes` episodes in `batch` environments in lockstep,
+/// replanning every Ta steps with DDIM.
+pub fn evaluate(
+    policy: &DiffusionPolicy,
+    env: EnvKind,
+    episodes: usize,
+    seed: u64,
+) -> Result<Evaluation, EnvError> {
+    let cfg = &policy.config;
+    let device = Device::flex();
+    let s = Schedule::squared_cosine(cfg.diffusion_steps);
+    let mut envs = (0..episodes)
+        .map(|_| Locomotion::new(LocomotionConfig::new(env)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut hist: Vec<Vec<Vec<f64>>> = Vec::new();
+    for (k, e) in envs.iter_mut().enumerate() {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(k as u64));
+        let o = e.reset(&mut rng);
+        hist.push(vec![o; cfg.obs_steps]);
+    }
+    let mut done = vec![false; episodes];
+    let mut returns = vec![0.0; episodes];
+    let mut t = 0;
+    let mut round = 0u64;
+    let max = envs.first().map_or(0, |e| e.max_episode_steps());
+    while t < max && done.iter().any(|d| !d) {
+        let active: Vec<usize> = (0..episodes).filter(|&k| !done[k]).collect();
+        let mut cond = Vec::new();
+        for &k in &active {
+            for o in &hist[k] {
+                let of: Vec<f32> = o.iter().map(|&x| x as f32).collect();
+                policy.obs_norm.normalize(&of, &mut cond);
+            }
+        }
+        let cond = Tensor::from_data(
+            TensorData::new(cond, [active.len(), cfg.obs_steps, policy.obs_dim]),
+            &device,
+        );
+        let chunk = sample_ddim(
+            &policy.model,
+            &s,
+            cond,
+            (cfg.horizon, policy.act_dim),
+            cfg.ddim_steps,
+            seed ^ round.wrapping_mul(0x9E37),
+        );
+        round += 1;
+        let chunk: Vec<f32> = chunk.into_data().try_to_vec::<f32>().expect("f32 tensor");
+        let per = cfg.horizon * policy.act_dim;
+        for j in 0..cfg.act_steps {
+            for (i, &k) in active.iter().enumerate() {
+                if done[k] {
+                    continue;
+                }
+                let row = cfg.obs_steps - 1 + j;
+                let a: Vec<f64> = (0..policy.act_dim)
+                    .map(|d| {
+                        policy.act_norm.denormalize(
+                            d,
+                            chunk[i * per + row.min(cfg.horizon - 1) * policy.act_dim + d],
+                        ) as f64
+                    })
+                    .collect();
+                let st = envs[k].step(&a);
+                returns[k] += st.reward;
+                hist[k].remove(0);
+                hist[k].push(st.obs);
+                if st.terminated {
+                    done[k] = true;
+                }
+            }
+            t += 1;
+            if t >= max {
+                break;
+            }
+        }
+    }
+    let (mean, std) = crate::envs::rollout::mean_std(&returns);
+    Ok(Evaluation {
+        normalised: env.normalised_score(mean),
+        returns,
+        mean,
+        std,
+    })
+}

@@ -1,0 +1,239 @@
+//! Run directories: everything one training run writes, readable while it is written.
+//!
+//! Layout (version 1):
+//!
+//! | file | written | content |
+//! |---|---|---|
+//! | `config.toml` | once, atomically | the fully resolved training config plus `[run]` (dataset, its sha256, format version) |
+//! | `metrics.jsonl` | appended, whole lines | one JSON object per logged step: `step`, `round`, `loss`, `lr`, `steps_per_s` |
+//! | `status.json` | replaced atomically | `phase` (`train`/`eval`/`done`), `step`, `of`, `finished` |
+//! | `checkpoints/final.bpk` | atomically | burn record of the ε-net |
+//! | `checkpoints/final.json` | atomically | what is needed to rebuild it: config, dimensions, normalisers |
+//! | `eval.json` | atomically | evaluation returns, mean ± std, normalised score |
+//!
+//! A reader never sees half a record; a killed run leaves a readable directory.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::io::{write_atomic, ReadError, ReadResult};
+use crate::policy::bc::{BcConfig, DiffusionPolicy, Normalizer};
+use crate::policy::mlp::EpsMlpConfig;
+
+/// Version of the run-directory layout.
+pub const RUN_VERSION: u32 = 1;
+
+/// A run directory.
+#[derive(Debug, Clone)]
+pub struct RunDir {
+    /// Its path.
+    pub path: PathBuf,
+}
+
+/// The `status.json` of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Status {
+    /// `train`, `eval` or `done`.
+    pub phase: String,
+    /// Steps done.
+    pub step: usize,
+    /// Steps planned.
+    pub of: usize,
+    /// True once everything is written.
+    pub finished: bool,
+}
+
+/// One line of `metrics.jsonl`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Metric {
+    /// Optimiser step.
+    pub step: usize,
+    /// Alignment round (0 for BC).
+    pub round: usize,
+    /// Loss.
+    pub loss: f64,
+    /// Learning rate.
+    pub lr: f64,
+    /// Throughput.
+    pub steps_per_s: f64,
+}
+
+/// What `checkpoints/final.json` holds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct PolicyMeta {
+    version: u32,
+    config: BcConfig,
+    obs_dim: usize,
+    act_dim: usize,
+    obs_norm: Normalizer,
+    act_norm: Normalizer,
+}
+
+fn io(path: &Path, e: std::io::Error) -> ReadError {
+    ReadError::io(path, e)
+}
+
+impl RunDir {
+    /// Creates (or reuses) the directory and its `checkpoints/` folder.
+    pub fn create(path: &Path) -> ReadResult<Self> {
+        std::fs::create_dir_all(path.join("checkpoints")).map_err(|e| io(path, e))?;
+        Ok(RunDir {
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// Opens an existing run.
+    pub fn open(path: &Path) -> ReadResult<Self> {
+        if !path.join("checkpoints/final.json").exists() {
+            return Err(ReadError::MissingKey {
+                path: path.to_path_buf(),
+                key: "checkpoints/final.json".into(),
+                found: std::fs::read_dir(path).ok().map(|d| {
+                    d.filter_map(|e| e.ok())
+                        .map(|e| e.file_name().to_string_lossy().into_owned())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                }),
+                hint: "this is not a finished uapa run directory (see `uapa bc --help`)".into(),
+            });
+        }
+        Ok(RunDir {
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// Writes `config.toml` atomically.
+    pub fn write_config(&self, cfg: &BcConfig, dataset: &Path, sha256: &str) -> ReadResult<()> {
+        #[derive(Serialize)]
+        struct RunInfo<'a> {
+            version: u32,
+            dataset: &'a Path,
+            dataset_sha256: &'a str,
+        }
+        #[derive(Serialize)]
+        struct File<'a> {
+            run: RunInfo<'a>,
+            bc: &'a BcConfig,
+        }
+        let p = self.path.join("config.toml");
+        let text = toml::to_string_pretty(&File {
+            run: RunInfo {
+                version: RUN_VERSION,
+                dataset,
+                dataset_sha256: sha256,
+            },
+            bc: cfg,
+        })
+        .map_err(|e| ReadError::Value {
+            path: p.clone(),
+            key: "/".into(),
+            detail: e.to_string(),
+            hint: "this is a bug in uapa".into(),
+        })?;
+        write_atomic(&p, text.as_bytes()).map_err(|e| io(&p, e))
+    }
+
+    /// Appends one metrics line.
+    pub fn append_metric(&self, m: &Metric) -> ReadResult<()> {
+        let p = self.path.join("metrics.jsonl");
+        let mut line = serde_json::to_string(m).expect("serialisable");
+        line.push('\n');
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&p)
+            .map_err(|e| io(&p, e))?;
+        // One write call per whole line: readers never see a partial record.
+        f.write_all(line.as_bytes()).map_err(|e| io(&p, e))
+    }
+
+    /// Replaces `status.json`.
+    pub fn write_status(&self, s: &Status) -> ReadResult<()> {
+        let p = self.path.join("status.json");
+        write_atomic(&p, &serde_json::to_vec(s).expect("serialisable")).map_err(|e| io(&p, e))
+    }
+
+    /// Reads `status.json`.
+    pub fn status(&self) -> ReadResult<Status> {
+        let p = self.path.join("status.json");
+        let b = std::fs::read(&p).map_err(|e| io(&p, e))?;
+        serde_json::from_slice(&b).map_err(|e| ReadError::Value {
+            path: p,
+            key: "/".into(),
+            detail: e.to_string(),
+            hint: "the status file is corrupt".into(),
+        })
+    }
+
+    /// Saves the policy under `checkpoints/final.*`, each file atomically.
+    pub fn save_policy(&self, p: &DiffusionPolicy) -> ReadResult<()> {
+        use burn::module::Module;
+        let bpk = self.path.join("checkpoints/final.bpk");
+        let tmp = crate::io::tmp_path(&bpk);
+        p.model
+            .clone()
+            .save_file(&tmp)
+            .map_err(|e| ReadError::Value {
+                path: bpk.clone(),
+                key: "/".into(),
+                detail: e.to_string(),
+                hint: "could not write the checkpoint".into(),
+            })?;
+        // burn may add its extension to the file name it was given.
+        let written = if tmp.exists() {
+            tmp.clone()
+        } else {
+            tmp.with_extension("bpk")
+        };
+        std::fs::rename(&written, &bpk).map_err(|e| io(&bpk, e))?;
+        let meta = PolicyMeta {
+            version: RUN_VERSION,
+            config: p.config.clone(),
+            obs_dim: p.obs_dim,
+            act_dim: p.act_dim,
+            obs_norm: p.obs_norm.clone(),
+            act_norm: p.act_norm.clone(),
+        };
+        let j = self.path.join("checkpoints/final.json");
+        write_atomic(&j, &serde_json::to_vec_pretty(&meta).expect("serialisable"))
+            .map_err(|e| io(&j, e))
+    }
+
+    /// Loads the policy saved by [`RunDir::save_policy`].
+    pub fn load_policy(&self) -> ReadResult<DiffusionPolicy> {
+        use burn::module::Module;
+        let j = self.path.join("checkpoints/final.json");
+        let b = std::fs::read(&j).map_err(|e| io(&j, e))?;
+        let meta: PolicyMeta = serde_json::from_slice(&b).map_err(|e| ReadError::Value {
+            path: j.clone(),
+            key: "/".into(),
+            detail: e.to_string(),
+            hint: "the checkpoint description is corrupt".into(),
+        })?;
+        let c = &meta.config;
+        let device = burn::tensor::Device::flex();
+        let net = EpsMlpConfig::new(meta.act_dim, c.horizon, meta.obs_dim, c.obs_steps)
+            .with_hidden(c.hidden)
+            .with_layers(c.layers);
+        let bpk = self.path.join("checkpoints/final.bpk");
+        let model = net
+            .init(&device)
+            .try_load_file(&bpk)
+            .map_err(|e| ReadError::Value {
+                path: bpk.clone(),
+                key: "/".into(),
+                detail: e.to_string(),
+                hint: "the weights do not match checkpoints/final.json".into(),
+            })?;
+        Ok(DiffusionPolicy {
+            config: meta.config,
+            model,
+            obs_norm: meta.obs_norm,
+            act_norm: meta.act_norm,
+            obs_dim: meta.obs_dim,
+            act_dim: meta.act_dim,
+        })
+    }
+}
