@@ -165,6 +165,17 @@ pub struct BcArgs {
     /// Evaluate this many episodes after training (0: skip).
     #[arg(long, default_value_t = 5)]
     pub eval_episodes: usize,
+    /// Write a resumable checkpoint every this many steps.
+    #[arg(long, default_value_t = 500)]
+    pub checkpoint_every: usize,
+    /// Stop after this many steps in this invocation, leaving a resumable run (for time-sliced
+    /// jobs, e.g. on Slurm).
+    #[arg(long)]
+    pub stop_after: Option<usize>,
+    /// Continue a stopped run from its last checkpoint (same dataset and settings); the
+    /// result is identical to an uninterrupted run.
+    #[arg(long)]
+    pub resume: bool,
 }
 
 /// `uapa policies …`.

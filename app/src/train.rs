@@ -7,7 +7,7 @@ use anyhow::{anyhow, bail, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use uapa_core::envs::EnvKind;
 use uapa_core::inspect::{self, Loaded};
-use uapa_core::policy::bc::{evaluate, lr_at, train_bc, BcConfig};
+use uapa_core::policy::bc::{evaluate, lr_at, BcConfig, Trainer};
 use uapa_core::run::{Metric, RunDir, Status};
 
 use crate::cli::BcArgs;
@@ -44,49 +44,67 @@ pub fn bc(a: BcArgs) -> Result<()> {
         of: cfg.steps,
         finished: false,
     })?;
+    let stem = run.path.join("checkpoints/last");
+    let mut trainer = if a.resume && stem.with_extension("json").exists() {
+        let t = Trainer::resume(&store, &stem)?;
+        if t.config != cfg {
+            bail!("--resume needs the settings the run started with (its config.toml); got different ones");
+        }
+        crate::outln!("resuming at step {} of {}", t.step, cfg.steps);
+        t
+    } else {
+        Trainer::new(&store, &cfg)
+    };
+    run.truncate_metrics(trainer.step)?;
     let bar = ProgressBar::new(cfg.steps as u64);
     bar.set_style(
         ProgressStyle::with_template("bc [{bar:30}] {pos}/{len} {msg} ({per_sec}, eta {eta})")
             .expect("template")
             .progress_chars("=> "),
     );
+    bar.set_position(trainer.step as u64);
     let t0 = Instant::now();
-    let mut err = None;
-    let policy = train_bc(&store, &cfg, |step, loss| {
+    let first = trainer.step;
+    let stop = a
+        .stop_after
+        .map_or(cfg.steps, |n| (first + n).min(cfg.steps));
+    while trainer.step < stop {
+        let step = trainer.step;
+        let loss = trainer.step();
         bar.set_position(step as u64 + 1);
+        if !loss.is_finite() {
+            bail!("training diverged: loss is {loss} at step {step}; lower --lr (the last checkpoint is in {})", stem.display());
+        }
         if step % 10 == 0 || step + 1 == cfg.steps {
             bar.set_message(format!("loss {loss:.4}"));
-            let m = Metric {
+            run.append_metric(&Metric {
                 step,
                 round: 0,
                 loss: loss as f64,
                 lr: lr_at(&cfg, step),
-                steps_per_s: (step + 1) as f64 / t0.elapsed().as_secs_f64(),
-            };
-            if let Err(e) = run.append_metric(&m).and_then(|_| {
-                run.write_status(&Status {
-                    phase: "train".into(),
-                    step: step + 1,
-                    of: cfg.steps,
-                    finished: false,
-                })
-            }) {
-                err.get_or_insert(e);
-            }
+                steps_per_s: (step + 1 - first) as f64 / t0.elapsed().as_secs_f64(),
+            })?;
+            run.write_status(&Status {
+                phase: "train".into(),
+                step: step + 1,
+                of: cfg.steps,
+                finished: false,
+            })?;
         }
-        if !loss.is_finite() {
-            err.get_or_insert(uapa_core::ReadError::Value {
-                path: a.out.clone(),
-                key: "loss".into(),
-                detail: format!("training diverged: loss is {loss} at step {step}"),
-                hint: "lower --lr".into(),
-            });
+        if trainer.step % a.checkpoint_every.max(1) == 0 || trainer.step == stop {
+            trainer.save(&stem)?;
         }
-    });
-    bar.finish_and_clear();
-    if let Some(e) = err {
-        return Err(e.into());
     }
+    bar.finish_and_clear();
+    if trainer.step < cfg.steps {
+        crate::outln!(
+            "stopped at step {} of {}; continue with --resume",
+            trainer.step,
+            cfg.steps
+        );
+        return Ok(());
+    }
+    let policy = trainer.finish();
     run.save_policy(&policy)?;
     crate::outln!(
         "trained {} steps in {:.1} s; run in {}",

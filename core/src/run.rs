@@ -7,6 +7,7 @@
 //! | `config.toml` | once, atomically | the fully resolved training config plus `[run]` (dataset, its sha256, format version) |
 //! | `metrics.jsonl` | appended, whole lines | one JSON object per logged step: `step`, `round`, `loss`, `lr`, `steps_per_s` |
 //! | `status.json` | replaced atomically | `phase` (`train`/`eval`/`done`), `step`, `of`, `finished` |
+//! | `checkpoints/last.{bpk,optim.bpk,json}` | atomically, every `--checkpoint-every` steps | weights, optimiser state and step, for `--resume` |
 //! | `checkpoints/final.bpk` | atomically | burn record of the ε-net |
 //! | `checkpoints/final.json` | atomically | what is needed to rebuild it: config, dimensions, normalisers |
 //! | `eval.json` | atomically | evaluation returns, mean ± std, normalised score |
@@ -147,6 +148,21 @@ impl RunDir {
             .map_err(|e| io(&p, e))?;
         // One write call per whole line: readers never see a partial record.
         f.write_all(line.as_bytes()).map_err(|e| io(&p, e))
+    }
+
+    /// Drops metrics lines of steps ≥ `step` (written after the checkpoint a run resumes
+    /// from), rewriting the file atomically.
+    pub fn truncate_metrics(&self, step: usize) -> ReadResult<()> {
+        let p = self.path.join("metrics.jsonl");
+        let Ok(text) = std::fs::read_to_string(&p) else {
+            return Ok(());
+        };
+        let kept: String = text
+            .lines()
+            .filter(|l| serde_json::from_str::<Metric>(l).is_ok_and(|m| m.step < step))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        write_atomic(&p, kept.as_bytes()).map_err(|e| io(&p, e))
     }
 
     /// Replaces `status.json`.

@@ -180,3 +180,58 @@ fn bc_quick_preset_trains_and_evaluates() {
         e.returns
     );
 }
+
+/// Resume → identical loss curve: 40 steps in one go equal 20 steps, a checkpoint, a fresh
+/// process state resumed from it, and 20 more.
+#[test]
+fn resumed_training_repeats_the_loss_curve_exactly() {
+    use uapa_core::policy::bc::{BcConfig, Trainer};
+    let store = {
+        let n = 400;
+        let obs: Vec<f32> = (0..n * 3)
+            .map(|i| ((i * 37 % 101) as f32) / 50.0 - 1.0)
+            .collect();
+        let act: Vec<f32> = (0..n * 2)
+            .map(|i| ((i * 13 % 29) as f32) / 14.0 - 1.0)
+            .collect();
+        let mut term = vec![false; n];
+        term[199] = true;
+        term[n - 1] = true;
+        let tim = vec![false; n];
+        let rewards = vec![0.0f32; n];
+        uapa_core::TrajectoryStore {
+            observations: uapa_core::store::Matrix::new(n, 3, obs).unwrap(),
+            actions: uapa_core::store::Matrix::new(n, 2, act).unwrap(),
+            episodes: uapa_core::TrajectoryStore::episodes_from_flags(&term, &tim, Some(&rewards)),
+            rewards: Some(rewards),
+            terminals: term,
+            timeouts: tim,
+            ..Default::default()
+        }
+    };
+    let cfg = BcConfig::new()
+        .with_steps(40)
+        .with_warmup(5)
+        .with_batch(32)
+        .with_hidden(64);
+    let mut a = Trainer::new(&store, &cfg);
+    let full: Vec<f32> = (0..40).map(|_| a.step()).collect();
+    let dir = tempfile::tempdir().unwrap();
+    let stem = dir.path().join("last");
+    let mut b = Trainer::new(&store, &cfg);
+    let mut part: Vec<f32> = (0..20).map(|_| b.step()).collect();
+    b.save(&stem).unwrap();
+    drop(b);
+    let mut c = Trainer::resume(&store, &stem).unwrap();
+    assert_eq!(c.step, 20);
+    part.extend((0..20).map(|_| c.step()));
+    assert_eq!(part, full);
+    let device = Device::flex();
+    let (pa, pc) = (a.finish(), c.finish());
+    let x = Tensor::from_data(TensorData::new(vec![0.1f32; 16], [1, 8, 2]), &device);
+    let cond = Tensor::from_data(TensorData::new(vec![0.2f32; 6], [1, 2, 3]), &device);
+    assert_eq!(
+        values(pa.model.forward(x.clone(), &[17], cond.clone())),
+        values(pc.model.forward(x, &[17], cond))
+    );
+}

@@ -495,3 +495,95 @@ fn bc_writes_a_run_directory_and_eval_reads_it() {
         text(&o.stderr)
     );
 }
+
+#[test]
+fn bc_resume_continues_a_stopped_run_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("h.hdf5");
+    assert!(run(&[
+        "datasets",
+        "generate",
+        "hopper",
+        "--kind",
+        "random",
+        "--steps",
+        "1500",
+        "--out",
+        ds.to_str().unwrap()
+    ])
+    .status
+    .success());
+    let common = [
+        "--dataset",
+        ds.to_str().unwrap(),
+        "--env",
+        "hopper",
+        "--steps",
+        "60",
+        "--eval-episodes",
+        "0",
+        "--checkpoint-every",
+        "20",
+    ];
+    let a = dir.path().join("a");
+    let o = run(&[&["bc"][..], &common, &["--out", a.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let b = dir.path().join("b");
+    let o = run(&[
+        &["bc"][..],
+        &common,
+        &["--out", b.to_str().unwrap(), "--stop-after", "25"],
+    ]
+    .concat());
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("stopped at step 25 of 60"),
+        "{}",
+        text(&o.stdout)
+    );
+    let st: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(b.join("status.json")).unwrap()).unwrap();
+    assert_eq!(st["finished"], false);
+    let o = run(&[
+        &["bc"][..],
+        &common,
+        &["--out", b.to_str().unwrap(), "--resume"],
+    ]
+    .concat());
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("resuming at step 25 of 60"),
+        "{}",
+        text(&o.stdout)
+    );
+    let losses = |d: &std::path::Path| -> Vec<(u64, f64)> {
+        std::fs::read_to_string(d.join("metrics.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| {
+                let v: serde_json::Value = serde_json::from_str(l).unwrap();
+                (v["step"].as_u64().unwrap(), v["loss"].as_f64().unwrap())
+            })
+            .collect()
+    };
+    assert_eq!(losses(&a), losses(&b));
+    // The weights agree too (the .bpk bytes hold random parameter ids, so compare behaviour):
+    // the same evaluation seed gives the same returns.
+    let eval = |d: &std::path::Path| {
+        let o = run(&[
+            "eval",
+            d.to_str().unwrap(),
+            "--env",
+            "hopper",
+            "--episodes",
+            "2",
+            "--seed",
+            "5",
+        ]);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        let v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(d.join("eval.json")).unwrap()).unwrap();
+        v["returns"].clone()
+    };
+    assert_eq!(eval(&a), eval(&b));
+}

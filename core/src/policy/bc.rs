@@ -176,53 +176,170 @@ pub fn windows(
     Windows { obs, act, n }
 }
 
+/// A BC training in progress: it can be checkpointed and resumed exactly.
+///
+/// Step k draws its batch and noise from its own ChaCha8 stream (seeded by the config seed
+/// and k), so a resumed run needs no RNG state: the model, the optimiser state and the step
+/// counter determine everything that follows.
+pub struct Trainer {
+    /// Settings.
+    pub config: BcConfig,
+    /// The ε-net being trained (on an autodiff device).
+    pub model: EpsMlp,
+    opt: burn::optim::ModuleOptimizer,
+    /// Steps done.
+    pub step: usize,
+    data: Windows,
+    schedule: Schedule,
+    obs_norm: Normalizer,
+    act_norm: Normalizer,
+    obs_dim: usize,
+    act_dim: usize,
+}
+
+/// What a resumable checkpoint stores beside the weights and optimiser state.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct TrainerMeta {
+    step: usize,
+    config: BcConfig,
+}
+
+fn record_err(path: &std::path::Path, e: impl std::fmt::Display) -> crate::io::ReadError {
+    crate::io::ReadError::Value {
+        path: path.to_path_buf(),
+        key: "/".into(),
+        detail: e.to_string(),
+        hint: "the checkpoint is missing or corrupt".into(),
+    }
+}
+
+impl Trainer {
+    /// Starts training from freshly initialised weights.
+    pub fn new(store: &TrajectoryStore, cfg: &BcConfig) -> Self {
+        let device = Device::flex().autodiff();
+        let (od, ad) = (store.obs_dim(), store.act_dim());
+        let on = Normalizer::fit(&store.observations);
+        let an = Normalizer::fit(&store.actions);
+        let data = windows(store, cfg, &on, &an);
+        let net = EpsMlpConfig::new(ad, cfg.horizon, od, cfg.obs_steps)
+            .with_hidden(cfg.hidden)
+            .with_layers(cfg.layers);
+        Trainer {
+            config: cfg.clone(),
+            model: net.init_seeded(&device, cfg.seed),
+            opt: AdamWConfig::new()
+                .with_weight_decay(cfg.weight_decay as f32)
+                .init(),
+            step: 0,
+            data,
+            schedule: Schedule::squared_cosine(cfg.diffusion_steps),
+            obs_norm: on,
+            act_norm: an,
+            obs_dim: od,
+            act_dim: ad,
+        }
+    }
+
+    /// Runs one optimiser step and returns its loss.
+    pub fn step(&mut self) -> f32 {
+        let cfg = &self.config;
+        let device = self.model_device();
+        let mut rng = ChaCha8Rng::seed_from_u64(
+            cfg.seed ^ 0xBC ^ (self.step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+        );
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        let (oc, ac) = (cfg.obs_steps * od, cfg.horizon * ad);
+        let (mut bo, mut ba) = (
+            Vec::with_capacity(cfg.batch * oc),
+            Vec::with_capacity(cfg.batch * ac),
+        );
+        for _ in 0..cfg.batch {
+            let i = rng.random_range(0..self.data.n);
+            bo.extend_from_slice(&self.data.obs[i * oc..(i + 1) * oc]);
+            ba.extend_from_slice(&self.data.act[i * ac..(i + 1) * ac]);
+        }
+        let cond = Tensor::from_data(TensorData::new(bo, [cfg.batch, cfg.obs_steps, od]), &device);
+        let x0 = Tensor::from_data(TensorData::new(ba, [cfg.batch, cfg.horizon, ad]), &device);
+        let loss = ddpm_loss(&self.model, &self.schedule, x0, cond, &mut rng);
+        let lv = loss.clone().into_scalar::<f32>();
+        let g = GradientsParams::from_grads(loss.backward(), &self.model);
+        let lr = lr_at(cfg, self.step);
+        self.model = self.opt.step(lr, self.model.clone(), g);
+        self.step += 1;
+        lv
+    }
+
+    fn model_device(&self) -> Device {
+        Device::flex().autodiff()
+    }
+
+    /// Writes `<stem>.bpk` (weights), `<stem>.optim.bpk` (optimiser) and `<stem>.json`
+    /// (step, config), each atomically.
+    pub fn save(&self, stem: &std::path::Path) -> crate::io::ReadResult<()> {
+        let w = stem.with_extension("bpk");
+        let o = stem.with_extension("optim.bpk");
+        let j = stem.with_extension("json");
+        let tmp_w = crate::io::tmp_path(&w);
+        self.model
+            .clone()
+            .save_file(&tmp_w)
+            .map_err(|e| record_err(&w, e))?;
+        std::fs::rename(&tmp_w, &w).map_err(|e| crate::io::ReadError::io(&w, e))?;
+        let tmp_o = crate::io::tmp_path(&o);
+        self.opt.save(&tmp_o).map_err(|e| record_err(&o, e))?;
+        std::fs::rename(&tmp_o, &o).map_err(|e| crate::io::ReadError::io(&o, e))?;
+        let meta = TrainerMeta {
+            step: self.step,
+            config: self.config.clone(),
+        };
+        crate::io::write_atomic(&j, &serde_json::to_vec_pretty(&meta).expect("serialisable"))
+            .map_err(|e| crate::io::ReadError::io(&j, e))
+    }
+
+    /// Resumes from a checkpoint written by [`Trainer::save`] on the same data.
+    pub fn resume(store: &TrajectoryStore, stem: &std::path::Path) -> crate::io::ReadResult<Self> {
+        let j = stem.with_extension("json");
+        let b = std::fs::read(&j).map_err(|e| crate::io::ReadError::io(&j, e))?;
+        let meta: TrainerMeta = serde_json::from_slice(&b).map_err(|e| record_err(&j, e))?;
+        let mut t = Trainer::new(store, &meta.config);
+        let w = stem.with_extension("bpk");
+        t.model = t
+            .model
+            .clone()
+            .try_load_file(&w)
+            .map_err(|e| record_err(&w, e))?;
+        let o = stem.with_extension("optim.bpk");
+        t.opt = t.opt.load(&o).map_err(|e| record_err(&o, e))?;
+        t.step = meta.step;
+        Ok(t)
+    }
+
+    /// The trained policy (weights detached from autodiff).
+    pub fn finish(self) -> DiffusionPolicy {
+        DiffusionPolicy {
+            config: self.config,
+            model: self.model.valid(),
+            obs_norm: self.obs_norm,
+            act_norm: self.act_norm,
+            obs_dim: self.obs_dim,
+            act_dim: self.act_dim,
+        }
+    }
+}
+
 /// Trains a diffusion policy by behaviour cloning; `progress(step, loss)` after every step.
 pub fn train_bc(
     store: &TrajectoryStore,
     cfg: &BcConfig,
     mut progress: impl FnMut(usize, f32),
 ) -> DiffusionPolicy {
-    let device = Device::flex().autodiff();
-    let (od, ad) = (store.obs_dim(), store.act_dim());
-    let on = Normalizer::fit(&store.observations);
-    let an = Normalizer::fit(&store.actions);
-    let w = windows(store, cfg, &on, &an);
-    let net = EpsMlpConfig::new(ad, cfg.horizon, od, cfg.obs_steps)
-        .with_hidden(cfg.hidden)
-        .with_layers(cfg.layers);
-    let mut model = net.init_seeded(&device, cfg.seed);
-    let mut opt = AdamWConfig::new()
-        .with_weight_decay(cfg.weight_decay as f32)
-        .init();
-    let s = Schedule::squared_cosine(cfg.diffusion_steps);
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xBC);
-    let (oc, ac) = (cfg.obs_steps * od, cfg.horizon * ad);
-    for step in 0..cfg.steps {
-        let (mut bo, mut ba) = (
-            Vec::with_capacity(cfg.batch * oc),
-            Vec::with_capacity(cfg.batch * ac),
-        );
-        for _ in 0..cfg.batch {
-            let i = rng.random_range(0..w.n);
-            bo.extend_from_slice(&w.obs[i * oc..(i + 1) * oc]);
-            ba.extend_from_slice(&w.act[i * ac..(i + 1) * ac]);
-        }
-        let cond = Tensor::from_data(TensorData::new(bo, [cfg.batch, cfg.obs_steps, od]), &device);
-        let x0 = Tensor::from_data(TensorData::new(ba, [cfg.batch, cfg.horizon, ad]), &device);
-        let loss = ddpm_loss(&model, &s, x0, cond, &mut rng);
-        let lv = loss.clone().into_scalar::<f32>();
-        let g = GradientsParams::from_grads(loss.backward(), &model);
-        model = opt.step(lr_at(cfg, step), model, g);
-        progress(step, lv);
+    let mut t = Trainer::new(store, cfg);
+    while t.step < cfg.steps {
+        let s = t.step;
+        let l = t.step();
+        progress(s, l);
     }
-    DiffusionPolicy {
-        config: cfg.clone(),
-        model: model.valid(),
-        obs_norm: on,
-        act_norm: an,
-        obs_dim: od,
-        act_dim: ad,
-    }
+    t.finish()
 }
 
 /// Evaluation result.
