@@ -58,6 +58,16 @@ pub fn ddpm_loss(
     (pred - eps).powf_scalar(2.0).mean()
 }
 
+/// x̂₀ = (x_t − √(1 − ᾱ_t) ε_θ(x_t, t)) / √ᾱ_t, clipped to [−1, 1].
+///
+/// Shapes: `x` `[B, H, A]`, `cond` `[B, To, O]` → `[B, H, A]`.
+fn clipped_x0(model: &EpsMlp, s: &Schedule, x: Tensor<3>, t: usize, cond: Tensor<3>) -> Tensor<3> {
+    let [b, _, _] = x.dims();
+    let eps = model.forward(x.clone(), &vec![t; b], cond);
+    let ab = s.alphas_cumprod[t];
+    ((x - eps * (1.0 - ab).sqrt() as f32) / ab.sqrt() as f32).clamp(-1.0, 1.0)
+}
+
 /// Samples action chunks with the full DDPM chain (T steps, fixed-small variance, x̂_0
 /// clipped to [−1, 1]).
 ///
@@ -74,9 +84,7 @@ pub fn sample_ddpm(
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut x = normal(&mut rng, [b, shape.0, shape.1], &device);
     for t in (0..s.len()).rev() {
-        let eps = model.forward(x.clone(), &vec![t; b], cond.clone());
-        let ab = s.alphas_cumprod[t];
-        let x0 = ((x.clone() - eps * (1.0 - ab).sqrt() as f32) / ab.sqrt() as f32).clamp(-1.0, 1.0);
+        let x0 = clipped_x0(model, s, x.clone(), t, cond.clone());
         let (c0, ct, sigma) = s.ddpm_coefficients(t);
         x = x0 * c0 as f32 + x * ct as f32;
         if sigma > 0.0 {
@@ -104,9 +112,8 @@ pub fn sample_ddim(
     let mut x = normal(&mut rng, [b, shape.0, shape.1], &device);
     let ts = s.ddim_timesteps(steps);
     for (i, &t) in ts.iter().enumerate() {
-        let eps = model.forward(x.clone(), &vec![t; b], cond.clone());
         let ab = s.alphas_cumprod[t];
-        let x0 = ((x.clone() - eps * (1.0 - ab).sqrt() as f32) / ab.sqrt() as f32).clamp(-1.0, 1.0);
+        let x0 = clipped_x0(model, s, x.clone(), t, cond.clone());
         let eps = (x - x0.clone() * ab.sqrt() as f32) / (1.0 - ab).sqrt() as f32;
         let ab_prev = ts.get(i + 1).map_or(1.0, |&tp| s.alphas_cumprod[tp]);
         x = x0 * ab_prev.sqrt() as f32 + eps * (1.0 - ab_prev).sqrt() as f32;
