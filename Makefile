@@ -52,7 +52,7 @@ fuzz: setup
 
 bench: setup
 	@./scripts/setup-gym-venv.sh
-	$(CARGO) bench -p uapa-core --bench diagnostics --bench rollout
+	$(CARGO) bench -p uapa-core --bench diagnostics --bench rollout --bench policy
 	.deps/venv-gym/bin/python scripts/gym_speed.py target/gym-speed.json
 	@python3 scripts/bench-report.py
 

@@ -61,7 +61,7 @@ lines = [
     "# uapa benchmarks",
     "",
     f"Machine: {cpu}, {os.cpu_count()} logical cores, {platform.system()} {platform.release()}; {rustc}.",
-    "Profile: `bench` (uapa crates, statrs and criterion at opt-level 3; other dependencies unoptimised).",
+    "Profile: `bench` (uapa crates, statrs, criterion and the burn-flex / autodiff / gemm kernels at opt-level 3; other dependencies unoptimised).",
     "",
     "| benchmark | median | p10 | p90 | samples |",
     "|---|---|---|---|---|",
