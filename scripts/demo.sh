@@ -3,7 +3,8 @@
 # committed behaviour policies, label it with 4 scripted annotator groups over 4 rounds
 # (the paper's 20 % / 50 % reversal), and diagnose the preference uncertainty; then inspect
 # the real crowd labels of the shared fixtures the same way. Outputs go to reports/demo/.
-# (Training and alignment join this pipeline as they land.)
+# A diffusion reference policy is then trained by BC on the generated data and evaluated in
+# MuJoCo. (Alignment joins this pipeline when it lands.)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -20,6 +21,9 @@ echo; echo "== 2. label it: 4 groups x 4 rounds x 3 voters, reversal 20 % / 50 %
 echo; echo "== 3. diagnose"
 "$uapa" diagnose "$out/hopper-scripted.prefs.json" --dataset "$out/hopper-medium-replay-uapa.hdf5" --out "$out/diagnose-scripted" --top 5
 
+echo; echo "== 4. reference policy: diffusion BC on the generated data (quick preset), evaluated in MuJoCo"
+"$uapa" bc --dataset "$out/hopper-medium-replay-uapa.hdf5" --env hopper --steps 500 --eval-episodes 5 --out "$out/runs/hopper-bc"
+
 if [ ! -d "$fx" ]; then
   echo; echo "demo: the shared fixtures are not at $fx (set UAPA_FIXTURES); skipping the real-label part"
   exit 0
@@ -31,7 +35,7 @@ scripted="$fx/clean_offline_rlhf/generated_fake_labels/hopper-medium-replay-v2_f
 pt="$fx/preference_transformer/human_label/hopper-medium-replay-v2"
 lift="$fx/robosuite141/robosuite/models/assets/demonstrations/lift/demo.hdf5"
 
-echo "== 4. real Uni-RLHF crowd labels"; "$uapa" inspect "$crowd"
+echo "== 5. real Uni-RLHF crowd labels"; "$uapa" inspect "$crowd"
 echo; echo "== Preference Transformer labels"; "$uapa" inspect "$pt"
 echo; echo "== robosuite Lift demos"; "$uapa" inspect "$lift"
 echo; echo "== crowd + scripted teacher as two groups of one preference set"
