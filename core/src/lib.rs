@@ -17,6 +17,7 @@ pub mod inspect;
 pub mod io;
 pub mod policy;
 pub mod prefs;
+pub mod prior;
 pub mod run;
 pub mod sim;
 pub mod store;
