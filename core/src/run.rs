@@ -7,8 +7,8 @@
 //! | `config.toml` | once, atomically | the fully resolved training config plus `[run]` (dataset, its sha256, format version) |
 //! | `metrics.jsonl` | appended, whole lines | one JSON object per logged step: `step`, `round`, `loss`, `lr`, `steps_per_s` |
 //! | `status.json` | replaced atomically | `phase` (`train`/`eval`/`done`), `step`, `of`, `finished` |
-//! | `checkpoints/last.{bpk,optim.bpk,json}` | atomically, every `--checkpoint-every` steps | weights, optimiser state and step, for `--resume` |
-//! | `checkpoints/final.bpk` | atomically | burn record of the ε-net |
+//! | `checkpoints/last.{bpk,ema.bpk,optim.bpk,json}` | atomically, every `--checkpoint-every` steps | weights, EMA weights, optimiser state and step, for `--resume` |
+//! | `checkpoints/final.bpk` | atomically | burn record of the ε-net used for evaluation (EMA weights by default) |
 //! | `checkpoints/final.json` | atomically | what is needed to rebuild it: config, dimensions, normalisers |
 //! | `eval.json` | atomically | evaluation returns, mean ± std, normalised score |
 //!

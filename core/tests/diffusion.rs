@@ -221,9 +221,17 @@ fn resumed_training_repeats_the_loss_curve_exactly() {
     let mut b = Trainer::new(&store, &cfg);
     let mut part: Vec<f32> = (0..20).map(|_| b.step()).collect();
     b.save(&stem).unwrap();
+    let probe = |m: &EpsMlp| {
+        let device = Device::flex();
+        let x = Tensor::from_data(TensorData::new(vec![0.1f32; 16], [1, 8, 2]), &device);
+        let cond = Tensor::from_data(TensorData::new(vec![0.2f32; 6], [1, 2, 3]), &device);
+        values(m.forward(x, &[17], cond))
+    };
+    let b_ema = probe(&b.ema);
     drop(b);
     let mut c = Trainer::resume(&store, &stem).unwrap();
     assert_eq!(c.step, 20);
+    assert_eq!(probe(&c.ema), b_ema, "EMA weights survive the checkpoint");
     part.extend((0..20).map(|_| c.step()));
     assert_eq!(part, full);
     let device = Device::flex();
@@ -234,4 +242,24 @@ fn resumed_training_repeats_the_loss_curve_exactly() {
         values(pa.model.forward(x.clone(), &[17], cond.clone())),
         values(pc.model.forward(x, &[17], cond))
     );
+}
+
+#[test]
+fn ema_decay_schedule_and_update() {
+    use uapa_core::policy::ema::{ema_decay, ema_update};
+    assert_eq!(ema_decay(0), 0.0);
+    assert!((ema_decay(1) - (1.0 - 2f64.powf(-0.75))).abs() < 1e-15);
+    assert_eq!(ema_decay(100_000_000), 0.9999);
+    // With decay 0 at step 0 the average becomes the live weights; later it moves part way.
+    let device = Device::flex();
+    let cfg = EpsMlpConfig::new(1, 1, 1, 1).with_hidden(8).with_layers(1);
+    let (a, b) = (cfg.init_seeded(&device, 1), cfg.init_seeded(&device, 2));
+    let x = Tensor::from_data(TensorData::new(vec![0.3f32], [1, 1, 1]), &device);
+    let c = Tensor::zeros([1, 1, 1], &device);
+    let out = |m: &EpsMlp| values(m.forward(x.clone(), &[3], c.clone()));
+    let e0 = ema_update(a.clone(), &b, 0);
+    assert_eq!(out(&e0), out(&b));
+    let e1 = ema_update(a.clone(), &b, 1);
+    assert_ne!(out(&e1), out(&a));
+    assert_ne!(out(&e1), out(&b));
 }

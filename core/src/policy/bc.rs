@@ -111,6 +111,9 @@ pub struct BcConfig {
     /// Seed of weights, batches and noise.
     #[config(default = 42)]
     pub seed: u64,
+    /// Evaluate with EMA weights (Chi et al.'s default) instead of the last weights.
+    #[config(default = true)]
+    pub ema: bool,
 }
 
 /// Learning rate at `step`: linear warm-up to `lr`, then cosine decay to 0.
@@ -186,6 +189,8 @@ pub struct Trainer {
     pub config: BcConfig,
     /// The ε-net being trained (on an autodiff device).
     pub model: EpsMlp,
+    /// Exponential moving average of the weights (plain device).
+    pub ema: EpsMlp,
     opt: burn::optim::ModuleOptimizer,
     /// Steps done.
     pub step: usize,
@@ -224,9 +229,13 @@ impl Trainer {
         let net = EpsMlpConfig::new(ad, cfg.horizon, od, cfg.obs_steps)
             .with_hidden(cfg.hidden)
             .with_layers(cfg.layers);
+        let model = net.init_seeded(&device, cfg.seed);
+        // A plain-device module holding a copy of the weights (an update with decay 0 copies).
+        let ema = super::ema::ema_update(net.init_seeded(&Device::flex(), cfg.seed), &model, 0);
         Trainer {
             config: cfg.clone(),
-            model: net.init_seeded(&device, cfg.seed),
+            ema,
+            model,
             opt: AdamWConfig::new()
                 .with_weight_decay(cfg.weight_decay as f32)
                 .init(),
@@ -265,6 +274,7 @@ impl Trainer {
         let g = GradientsParams::from_grads(loss.backward(), &self.model);
         let lr = lr_at(cfg, self.step);
         self.model = self.opt.step(lr, self.model.clone(), g);
+        self.ema = super::ema::ema_update(self.ema.clone(), &self.model, self.step);
         self.step += 1;
         lv
     }
@@ -273,8 +283,8 @@ impl Trainer {
         Device::flex().autodiff()
     }
 
-    /// Writes `<stem>.bpk` (weights), `<stem>.optim.bpk` (optimiser) and `<stem>.json`
-    /// (step, config), each atomically.
+    /// Writes `<stem>.bpk` (weights), `<stem>.ema.bpk` (averaged weights), `<stem>.optim.bpk`
+    /// (optimiser) and `<stem>.json` (step, config), each atomically.
     pub fn save(&self, stem: &std::path::Path) -> crate::io::ReadResult<()> {
         let w = stem.with_extension("bpk");
         let o = stem.with_extension("optim.bpk");
@@ -285,6 +295,13 @@ impl Trainer {
             .save_file(&tmp_w)
             .map_err(|e| record_err(&w, e))?;
         std::fs::rename(&tmp_w, &w).map_err(|e| crate::io::ReadError::io(&w, e))?;
+        let e = stem.with_extension("ema.bpk");
+        let tmp_e = crate::io::tmp_path(&e);
+        self.ema
+            .clone()
+            .save_file(&tmp_e)
+            .map_err(|x| record_err(&e, x))?;
+        std::fs::rename(&tmp_e, &e).map_err(|x| crate::io::ReadError::io(&e, x))?;
         let tmp_o = crate::io::tmp_path(&o);
         self.opt.save(&tmp_o).map_err(|e| record_err(&o, e))?;
         std::fs::rename(&tmp_o, &o).map_err(|e| crate::io::ReadError::io(&o, e))?;
@@ -308,17 +325,29 @@ impl Trainer {
             .clone()
             .try_load_file(&w)
             .map_err(|e| record_err(&w, e))?;
+        let e = stem.with_extension("ema.bpk");
+        t.ema = t
+            .ema
+            .clone()
+            .try_load_file(&e)
+            .map_err(|x| record_err(&e, x))?;
         let o = stem.with_extension("optim.bpk");
         t.opt = t.opt.load(&o).map_err(|e| record_err(&o, e))?;
         t.step = meta.step;
         Ok(t)
     }
 
-    /// The trained policy (weights detached from autodiff).
+    /// The trained policy: the EMA weights (or the last ones when `ema` is off), detached
+    /// from autodiff.
     pub fn finish(self) -> DiffusionPolicy {
+        let model = if self.config.ema {
+            self.ema
+        } else {
+            self.model.valid()
+        };
         DiffusionPolicy {
             config: self.config,
-            model: self.model.valid(),
+            model,
             obs_norm: self.obs_norm,
             act_norm: self.act_norm,
             obs_dim: self.obs_dim,

@@ -3,6 +3,7 @@
 
 pub mod bc;
 pub mod diffusion;
+pub mod ema;
 pub mod mlp;
 pub mod schedule;
 
