@@ -209,6 +209,16 @@ struct TrainerMeta {
     config: BcConfig,
 }
 
+/// Writes `path` through `write(tmp)` to a sibling temporary file, then renames it.
+fn save_atomic<E: std::fmt::Display>(
+    path: &std::path::Path,
+    write: impl FnOnce(&std::path::Path) -> Result<(), E>,
+) -> crate::io::ReadResult<()> {
+    let tmp = crate::io::tmp_path(path);
+    write(&tmp).map_err(|e| record_err(path, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| crate::io::ReadError::io(path, e))
+}
+
 fn record_err(path: &std::path::Path, e: impl std::fmt::Display) -> crate::io::ReadError {
     crate::io::ReadError::Value {
         path: path.to_path_buf(),
@@ -287,24 +297,12 @@ impl Trainer {
     /// (optimiser) and `<stem>.json` (step, config), each atomically.
     pub fn save(&self, stem: &std::path::Path) -> crate::io::ReadResult<()> {
         let w = stem.with_extension("bpk");
-        let o = stem.with_extension("optim.bpk");
-        let j = stem.with_extension("json");
-        let tmp_w = crate::io::tmp_path(&w);
-        self.model
-            .clone()
-            .save_file(&tmp_w)
-            .map_err(|e| record_err(&w, e))?;
-        std::fs::rename(&tmp_w, &w).map_err(|e| crate::io::ReadError::io(&w, e))?;
+        save_atomic(&w, |tmp| self.model.clone().save_file(tmp))?;
         let e = stem.with_extension("ema.bpk");
-        let tmp_e = crate::io::tmp_path(&e);
-        self.ema
-            .clone()
-            .save_file(&tmp_e)
-            .map_err(|x| record_err(&e, x))?;
-        std::fs::rename(&tmp_e, &e).map_err(|x| crate::io::ReadError::io(&e, x))?;
-        let tmp_o = crate::io::tmp_path(&o);
-        self.opt.save(&tmp_o).map_err(|e| record_err(&o, e))?;
-        std::fs::rename(&tmp_o, &o).map_err(|e| crate::io::ReadError::io(&o, e))?;
+        save_atomic(&e, |tmp| self.ema.clone().save_file(tmp))?;
+        let o = stem.with_extension("optim.bpk");
+        save_atomic(&o, |tmp| self.opt.save(tmp))?;
+        let j = stem.with_extension("json");
         let meta = TrainerMeta {
             step: self.step,
             config: self.config.clone(),
