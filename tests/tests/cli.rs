@@ -50,6 +50,26 @@ fn hopper_labels(fx: &std::path::Path) -> (PathBuf, PathBuf) {
     )
 }
 
+/// `uapa datasets generate hopper --kind medium --steps 3000 --seed SEED --out PATH`, which
+/// must succeed.
+fn generate_hopper_medium(path: &std::path::Path, seed: &str) -> Output {
+    let o = run(&[
+        "datasets",
+        "generate",
+        "hopper",
+        "--kind",
+        "medium",
+        "--steps",
+        "3000",
+        "--seed",
+        seed,
+        "--out",
+        path.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    o
+}
+
 fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
 }
@@ -324,20 +344,7 @@ fn closed_stdout_pipe_ends_quietly() {
 fn generate_label_diagnose_pipeline() {
     let dir = tempfile::tempdir().unwrap();
     let ds = dir.path().join("hopper-medium.hdf5");
-    let o = run(&[
-        "datasets",
-        "generate",
-        "hopper",
-        "--kind",
-        "medium",
-        "--steps",
-        "3000",
-        "--seed",
-        "7",
-        "--out",
-        ds.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
+    let o = generate_hopper_medium(&ds, "7");
     assert!(
         text(&o.stdout).contains("3000 transitions"),
         "{}",
@@ -411,18 +418,7 @@ fn generate_label_diagnose_pipeline() {
 fn bc_writes_a_run_directory_and_eval_reads_it() {
     let dir = tempfile::tempdir().unwrap();
     let ds = dir.path().join("h.hdf5");
-    let o = run(&[
-        "datasets",
-        "generate",
-        "hopper",
-        "--kind",
-        "medium",
-        "--steps",
-        "3000",
-        "--out",
-        ds.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
+    generate_hopper_medium(&ds, "42");
     let r = dir.path().join("runs/h");
     let o = run(&[
         "bc",

@@ -68,6 +68,13 @@ fn clipped_x0(model: &EpsMlp, s: &Schedule, x: Tensor<3>, t: usize, cond: Tensor
     ((x - eps * (1.0 - ab).sqrt() as f32) / ab.sqrt() as f32).clamp(-1.0, 1.0)
 }
 
+/// The seeded RNG of a sampler and its starting noise `[B, H, A]` (B from `cond`).
+fn start_noise(cond: &Tensor<3>, shape: (usize, usize), seed: u64) -> (ChaCha8Rng, Tensor<3>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let x = normal(&mut rng, [cond.dims()[0], shape.0, shape.1], &cond.device());
+    (rng, x)
+}
+
 /// Samples action chunks with the full DDPM chain (T steps, fixed-small variance, x̂_0
 /// clipped to [−1, 1]).
 ///
@@ -79,10 +86,8 @@ pub fn sample_ddpm(
     shape: (usize, usize),
     seed: u64,
 ) -> Tensor<3> {
-    let [b, _, _] = cond.dims();
-    let device = cond.device();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut x = normal(&mut rng, [b, shape.0, shape.1], &device);
+    let (mut rng, mut x) = start_noise(&cond, shape, seed);
+    let (b, device) = (x.dims()[0], x.device());
     for t in (0..s.len()).rev() {
         let x0 = clipped_x0(model, s, x.clone(), t, cond.clone());
         let (c0, ct, sigma) = s.ddpm_coefficients(t);
@@ -106,10 +111,7 @@ pub fn sample_ddim(
     steps: usize,
     seed: u64,
 ) -> Tensor<3> {
-    let [b, _, _] = cond.dims();
-    let device = cond.device();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut x = normal(&mut rng, [b, shape.0, shape.1], &device);
+    let (_, mut x) = start_noise(&cond, shape, seed);
     let ts = s.ddim_timesteps(steps);
     for (i, &t) in ts.iter().enumerate() {
         let ab = s.alphas_cumprod[t];
