@@ -115,9 +115,15 @@ Examples:
 Writes a run directory: config.toml, metrics.jsonl (appended while training), status.json,
 checkpoints/final.{bpk,json} and, with --eval-episodes, eval.json.
 
+Settings come from --config (a TOML file of BcConfig fields; presets in presets/bc-*.toml),
+then from the flags given. Without --config: the quick preset (MLP ε-net, 2000 steps).
+The compute backend is chosen by UAPA_BACKEND (flex, the default; tch, cuda or wgpu when
+built with that cargo feature).
+
 Examples:
   uapa bc --dataset hopper-medium-uapa.hdf5 --env hopper --out runs/hopper-bc
-  uapa bc --dataset halfcheetah-medium-uapa.hdf5 --env halfcheetah --steps 20000 --out runs/hc-bc")]
+  uapa bc --dataset halfcheetah-medium-uapa.hdf5 --env halfcheetah --steps 20000 --out runs/hc-bc
+  uapa bc --dataset hc.hdf5 --env halfcheetah --config presets/bc-paper.toml --out runs/hc-tf")]
     Bc(BcArgs),
     /// Evaluate a trained policy in MuJoCo (receding-horizon chunks, DDIM sampling).
     #[command(after_help = "\
@@ -150,18 +156,24 @@ pub struct BcArgs {
     /// Run directory to write.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Optimiser steps (the quick preset: 2000).
-    #[arg(long, default_value_t = 2000)]
-    pub steps: usize,
-    /// Batch size.
-    #[arg(long, default_value_t = 256)]
-    pub batch: usize,
-    /// Peak learning rate.
-    #[arg(long, default_value_t = 1e-3)]
-    pub lr: f64,
-    /// Seed.
-    #[arg(long, default_value_t = 42)]
-    pub seed: u64,
+    /// Settings (TOML with BcConfig fields; missing fields take the quick preset's values).
+    #[arg(long, value_name = "TOML")]
+    pub config: Option<PathBuf>,
+    /// ε-network: mlp or transformer [config: net; default mlp].
+    #[arg(long)]
+    pub net: Option<String>,
+    /// Optimiser steps [config: steps; default 2000].
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Batch size [config: batch; default 256].
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// Peak learning rate [config: lr; default 1e-3].
+    #[arg(long)]
+    pub lr: Option<f64>,
+    /// Seed of weights, batches and noise [config: seed; default 42].
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Evaluate this many episodes after training (0: skip).
     #[arg(long, default_value_t = 5)]
     pub eval_episodes: usize,

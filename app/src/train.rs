@@ -25,12 +25,8 @@ pub fn bc(a: BcArgs) -> Result<()> {
     if store.is_empty() {
         bail!("{} has no transitions", a.dataset.display());
     }
-    let cfg = BcConfig::new()
-        .with_steps(a.steps)
-        .with_batch(a.batch)
-        .with_lr(a.lr)
-        .with_seed(a.seed)
-        .with_warmup(100.min(a.steps / 10));
+    let cfg = bc_config(&a)?;
+    uapa_core::backend::Backend::from_env()?.device()?;
     let run = RunDir::create(&a.out)?;
     let sha = store
         .provenance
@@ -119,7 +115,7 @@ pub fn bc(a: BcArgs) -> Result<()> {
             of: cfg.steps,
             finished: false,
         })?;
-        eval_run(&run, env, a.eval_episodes, a.seed)?;
+        eval_run(&run, env, a.eval_episodes, cfg.seed)?;
     }
     run.write_status(&Status {
         phase: "done".into(),
@@ -128,6 +124,39 @@ pub fn bc(a: BcArgs) -> Result<()> {
         finished: true,
     })?;
     Ok(())
+}
+
+/// The settings of `uapa bc`: the --config file (or the quick preset), then the flags.
+fn bc_config(a: &BcArgs) -> Result<BcConfig> {
+    let mut cfg = match &a.config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .map_err(|e| anyhow!("cannot read {}: {e}", p.display()))?;
+            toml::from_str::<BcConfig>(&text)
+                .map_err(|e| anyhow!("{}: not a BC config: {e}", p.display()))?
+        }
+        None => BcConfig::new(),
+    };
+    if let Some(n) = &a.net {
+        cfg.net = n.parse().map_err(|e: String| anyhow!("--net: {e}"))?;
+    }
+    if let Some(s) = a.steps {
+        cfg.steps = s;
+        if a.config.is_none() {
+            cfg.warmup = 100.min(s / 10);
+        }
+    }
+    cfg.batch = a.batch.unwrap_or(cfg.batch);
+    cfg.lr = a.lr.unwrap_or(cfg.lr);
+    cfg.seed = a.seed.unwrap_or(cfg.seed);
+    if cfg.steps == 0 || cfg.batch == 0 || cfg.horizon < cfg.obs_steps + cfg.act_steps - 1 {
+        bail!(
+            "invalid BC settings: need steps > 0, batch > 0 and horizon ≥ obs_steps + act_steps − 1 \
+             (got steps {}, batch {}, horizon {}, obs_steps {}, act_steps {})",
+            cfg.steps, cfg.batch, cfg.horizon, cfg.obs_steps, cfg.act_steps
+        );
+    }
+    Ok(cfg)
 }
 
 fn eval_run(run: &RunDir, env: EnvKind, episodes: usize, seed: u64) -> Result<()> {

@@ -9,6 +9,7 @@
 //! The crate knows nothing of any user interface; the `uapa` binary is a thin layer over it.
 
 pub mod annotators;
+pub mod backend;
 pub mod datasets;
 pub mod diagnostics;
 pub mod envs;

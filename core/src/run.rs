@@ -21,7 +21,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::io::{write_atomic, ReadError, ReadResult};
 use crate::policy::bc::{BcConfig, DiffusionPolicy, Normalizer};
-use crate::policy::mlp::EpsMlpConfig;
 
 /// Version of the run-directory layout.
 pub const RUN_VERSION: u32 = 1;
@@ -229,10 +228,8 @@ impl RunDir {
             hint: "the checkpoint description is corrupt".into(),
         })?;
         let c = &meta.config;
-        let device = burn::tensor::Device::flex();
-        let net = EpsMlpConfig::new(meta.act_dim, c.horizon, meta.obs_dim, c.obs_steps)
-            .with_hidden(c.hidden)
-            .with_layers(c.layers);
+        let device = crate::backend::device();
+        let net = c.net_config(meta.obs_dim, meta.act_dim);
         let bpk = self.path.join("checkpoints/final.bpk");
         let model = net
             .init(&device)

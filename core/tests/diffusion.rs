@@ -8,6 +8,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use uapa_core::policy::diffusion::{ddpm_loss, normal, q_sample, sample_ddim, sample_ddpm};
 use uapa_core::policy::mlp::{step_embedding, EpsMlp, EpsMlpConfig};
+use uapa_core::policy::net::{EpsModel, EpsNet, EpsNetConfig};
+use uapa_core::policy::transformer::EpsTransformerConfig;
 use uapa_core::policy::Schedule;
 
 fn values(t: Tensor<3>) -> Vec<f32> {
@@ -53,11 +55,20 @@ fn step_embedding_is_sinusoidal() {
     assert!((e[8] - 7f32.sin()).abs() < 1e-6 && (e[12] - 7f32.cos()).abs() < 1e-6);
 }
 
-fn train_bimodal(seed: u64, steps: usize) -> (EpsMlp, Vec<f32>) {
+fn mlp_1d() -> EpsNetConfig {
+    EpsNetConfig::Mlp(
+        EpsMlpConfig::new(1, 1, 1, 1)
+            .with_hidden(128)
+            .with_layers(3),
+    )
+}
+
+fn train_bimodal(seed: u64, steps: usize) -> (EpsNet, Vec<f32>) {
+    train_bimodal_with(&mlp_1d(), seed, steps)
+}
+
+fn train_bimodal_with(cfg: &EpsNetConfig, seed: u64, steps: usize) -> (EpsNet, Vec<f32>) {
     let device = Device::flex().autodiff();
-    let cfg = EpsMlpConfig::new(1, 1, 1, 1)
-        .with_hidden(128)
-        .with_layers(3);
     let mut model = cfg.init_seeded(&device, seed);
     let mut opt = AdamWConfig::new().with_weight_decay(0.0).init();
     let s = Schedule::squared_cosine(100);
@@ -90,6 +101,24 @@ fn train_bimodal(seed: u64, steps: usize) -> (EpsMlp, Vec<f32>) {
 #[test]
 fn a_bimodal_target_is_sampled_in_both_modes() {
     let (model, losses) = train_bimodal(42, 1500);
+    check_bimodal(model, losses);
+}
+
+/// The transformer ε-net (small, one action token) learns the same two modes.
+#[test]
+fn a_bimodal_target_is_sampled_in_both_modes_by_the_transformer() {
+    let cfg = EpsNetConfig::Transformer(
+        EpsTransformerConfig::new(1, 1, 1, 1)
+            .with_width(64)
+            .with_heads(4)
+            .with_layers(2)
+            .with_ff(128),
+    );
+    let (model, losses) = train_bimodal_with(&cfg, 42, 1500);
+    check_bimodal(model, losses);
+}
+
+fn check_bimodal(model: EpsNet, losses: Vec<f32>) {
     let early: f32 = losses[..50].iter().sum::<f32>() / 50.0;
     let late: f32 = losses[losses.len() - 50..].iter().sum::<f32>() / 50.0;
     assert!(late < 0.6 * early, "loss {early} -> {late}");
@@ -135,14 +164,11 @@ fn training_is_deterministic_and_save_load_keeps_outputs() {
     let m1 = m1.valid();
     let x = Tensor::from_data(TensorData::new(vec![0.1f32, -0.4, 0.9], [3, 1, 1]), &device);
     let c = Tensor::zeros([3, 1, 1], &device);
-    let before = values(m1.forward(x.clone(), &[5, 50, 95], c.clone()));
+    let before = values(m1.predict(x.clone(), &[5, 50, 95], c.clone()));
     m1.save_file(&p).unwrap();
-    let fresh = EpsMlpConfig::new(1, 1, 1, 1)
-        .with_hidden(128)
-        .with_layers(3)
-        .init(&device);
+    let fresh = mlp_1d().init(&device);
     let loaded = fresh.load_file(&p);
-    assert_eq!(values(loaded.forward(x, &[5, 50, 95], c)), before);
+    assert_eq!(values(loaded.predict(x, &[5, 50, 95], c)), before);
 }
 
 /// The quick preset trains on a generated Hopper dataset and evaluates in MuJoCo in seconds,
@@ -185,6 +211,16 @@ fn bc_quick_preset_trains_and_evaluates() {
 /// process state resumed from it, and 20 more.
 #[test]
 fn resumed_training_repeats_the_loss_curve_exactly() {
+    check_resume(uapa_core::policy::net::NetKind::Mlp);
+}
+
+/// The same for the transformer ε-net (small).
+#[test]
+fn resumed_transformer_training_repeats_the_loss_curve_exactly() {
+    check_resume(uapa_core::policy::net::NetKind::Transformer);
+}
+
+fn check_resume(net: uapa_core::policy::net::NetKind) {
     use uapa_core::policy::bc::{BcConfig, Trainer};
     let store = {
         let n = 400;
@@ -213,7 +249,12 @@ fn resumed_training_repeats_the_loss_curve_exactly() {
         .with_steps(40)
         .with_warmup(5)
         .with_batch(32)
-        .with_hidden(64);
+        .with_hidden(64)
+        .with_net(net)
+        .with_width(32)
+        .with_heads(2)
+        .with_tf_layers(1)
+        .with_ff(64);
     let mut a = Trainer::new(&store, &cfg);
     let full: Vec<f32> = (0..40).map(|_| a.step()).collect();
     let dir = tempfile::tempdir().unwrap();
@@ -221,11 +262,11 @@ fn resumed_training_repeats_the_loss_curve_exactly() {
     let mut b = Trainer::new(&store, &cfg);
     let mut part: Vec<f32> = (0..20).map(|_| b.step()).collect();
     b.save(&stem).unwrap();
-    let probe = |m: &EpsMlp| {
+    let probe = |m: &EpsNet| {
         let device = Device::flex();
         let x = Tensor::from_data(TensorData::new(vec![0.1f32; 16], [1, 8, 2]), &device);
         let cond = Tensor::from_data(TensorData::new(vec![0.2f32; 6], [1, 2, 3]), &device);
-        values(m.forward(x, &[17], cond))
+        values(m.predict(x, &[17], cond))
     };
     let b_ema = probe(&b.ema);
     drop(b);
@@ -239,8 +280,8 @@ fn resumed_training_repeats_the_loss_curve_exactly() {
     let x = Tensor::from_data(TensorData::new(vec![0.1f32; 16], [1, 8, 2]), &device);
     let cond = Tensor::from_data(TensorData::new(vec![0.2f32; 6], [1, 2, 3]), &device);
     assert_eq!(
-        values(pa.model.forward(x.clone(), &[17], cond.clone())),
-        values(pc.model.forward(x, &[17], cond))
+        values(pa.model.predict(x.clone(), &[17], cond.clone())),
+        values(pc.model.predict(x, &[17], cond))
     );
 }
 

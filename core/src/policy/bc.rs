@@ -16,8 +16,10 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::diffusion::{ddpm_loss, sample_ddim};
-use super::mlp::{EpsMlp, EpsMlpConfig};
+use super::mlp::EpsMlpConfig;
+use super::net::{EpsNet, EpsNetConfig, NetKind};
 use super::schedule::Schedule;
+use super::transformer::EpsTransformerConfig;
 use crate::envs::locomotion::EnvError;
 use crate::envs::{Env, EnvKind, Locomotion, LocomotionConfig};
 use crate::store::{Matrix, TrajectoryStore};
@@ -81,12 +83,27 @@ pub struct BcConfig {
     /// Executed action steps Ta.
     #[config(default = 4)]
     pub act_steps: usize,
+    /// The ε-network: `mlp` (quick presets) or `transformer` (Chi et al.'s obs-as-cond).
+    #[config(default = "NetKind::Mlp")]
+    pub net: NetKind,
     /// Hidden width of the MLP ε-net.
     #[config(default = 256)]
     pub hidden: usize,
-    /// Hidden layers.
+    /// Hidden layers of the MLP ε-net.
     #[config(default = 3)]
     pub layers: usize,
+    /// Token width of the transformer ε-net.
+    #[config(default = 256)]
+    pub width: usize,
+    /// Attention heads of the transformer.
+    #[config(default = 4)]
+    pub heads: usize,
+    /// Decoder layers of the transformer (Chi et al.'s low-dim setting: 8).
+    #[config(default = 8)]
+    pub tf_layers: usize,
+    /// Feed-forward width of the transformer (4 × width).
+    #[config(default = 1024)]
+    pub ff: usize,
     /// Training diffusion steps T.
     #[config(default = 100)]
     pub diffusion_steps: usize,
@@ -116,6 +133,27 @@ pub struct BcConfig {
     pub ema: bool,
 }
 
+impl BcConfig {
+    /// The ε-network these settings describe, for observation width `obs_dim` and action
+    /// width `act_dim`.
+    pub fn net_config(&self, obs_dim: usize, act_dim: usize) -> EpsNetConfig {
+        match self.net {
+            NetKind::Mlp => EpsNetConfig::Mlp(
+                EpsMlpConfig::new(act_dim, self.horizon, obs_dim, self.obs_steps)
+                    .with_hidden(self.hidden)
+                    .with_layers(self.layers),
+            ),
+            NetKind::Transformer => EpsNetConfig::Transformer(
+                EpsTransformerConfig::new(act_dim, self.horizon, obs_dim, self.obs_steps)
+                    .with_width(self.width)
+                    .with_heads(self.heads)
+                    .with_layers(self.tf_layers)
+                    .with_ff(self.ff),
+            ),
+        }
+    }
+}
+
 /// Learning rate at `step`: linear warm-up to `lr`, then cosine decay to 0.
 pub fn lr_at(cfg: &BcConfig, step: usize) -> f64 {
     if step < cfg.warmup {
@@ -132,7 +170,7 @@ pub struct DiffusionPolicy {
     /// Settings it was trained with.
     pub config: BcConfig,
     /// The ε-net.
-    pub model: EpsMlp,
+    pub model: EpsNet,
     /// Observation normaliser.
     pub obs_norm: Normalizer,
     /// Action normaliser.
@@ -179,6 +217,32 @@ pub fn windows(
     Windows { obs, act, n }
 }
 
+/// Draws `cfg.batch` windows uniformly with replacement from `rng`.
+///
+/// Shapes: → (condition `[B, To, O]`, chunk `[B, H, A]`) with O = `od`, A = `ad`.
+pub fn sample_batch(
+    data: &Windows,
+    cfg: &BcConfig,
+    od: usize,
+    ad: usize,
+    rng: &mut ChaCha8Rng,
+    device: &Device,
+) -> (Tensor<3>, Tensor<3>) {
+    let (oc, ac) = (cfg.obs_steps * od, cfg.horizon * ad);
+    let (mut bo, mut ba) = (
+        Vec::with_capacity(cfg.batch * oc),
+        Vec::with_capacity(cfg.batch * ac),
+    );
+    for _ in 0..cfg.batch {
+        let i = rng.random_range(0..data.n);
+        bo.extend_from_slice(&data.obs[i * oc..(i + 1) * oc]);
+        ba.extend_from_slice(&data.act[i * ac..(i + 1) * ac]);
+    }
+    let cond = Tensor::from_data(TensorData::new(bo, [cfg.batch, cfg.obs_steps, od]), device);
+    let x0 = Tensor::from_data(TensorData::new(ba, [cfg.batch, cfg.horizon, ad]), device);
+    (cond, x0)
+}
+
 /// A BC training in progress: it can be checkpointed and resumed exactly.
 ///
 /// Step k draws its batch and noise from its own ChaCha8 stream (seeded by the config seed
@@ -188,9 +252,9 @@ pub struct Trainer {
     /// Settings.
     pub config: BcConfig,
     /// The ε-net being trained (on an autodiff device).
-    pub model: EpsMlp,
+    pub model: EpsNet,
     /// Exponential moving average of the weights (plain device).
-    pub ema: EpsMlp,
+    pub ema: EpsNet,
     opt: burn::optim::ModuleOptimizer,
     /// Steps done.
     pub step: usize,
@@ -231,17 +295,19 @@ fn record_err(path: &std::path::Path, e: impl std::fmt::Display) -> crate::io::R
 impl Trainer {
     /// Starts training from freshly initialised weights.
     pub fn new(store: &TrajectoryStore, cfg: &BcConfig) -> Self {
-        let device = Device::flex().autodiff();
+        let device = crate::backend::train_device();
         let (od, ad) = (store.obs_dim(), store.act_dim());
         let on = Normalizer::fit(&store.observations);
         let an = Normalizer::fit(&store.actions);
         let data = windows(store, cfg, &on, &an);
-        let net = EpsMlpConfig::new(ad, cfg.horizon, od, cfg.obs_steps)
-            .with_hidden(cfg.hidden)
-            .with_layers(cfg.layers);
+        let net = cfg.net_config(od, ad);
         let model = net.init_seeded(&device, cfg.seed);
         // A plain-device module holding a copy of the weights (an update with decay 0 copies).
-        let ema = super::ema::ema_update(net.init_seeded(&Device::flex(), cfg.seed), &model, 0);
+        let ema = super::ema::ema_update(
+            net.init_seeded(&crate::backend::device(), cfg.seed),
+            &model,
+            0,
+        );
         Trainer {
             config: cfg.clone(),
             ema,
@@ -266,19 +332,14 @@ impl Trainer {
         let mut rng = ChaCha8Rng::seed_from_u64(
             cfg.seed ^ 0xBC ^ (self.step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
         );
-        let (od, ad) = (self.obs_dim, self.act_dim);
-        let (oc, ac) = (cfg.obs_steps * od, cfg.horizon * ad);
-        let (mut bo, mut ba) = (
-            Vec::with_capacity(cfg.batch * oc),
-            Vec::with_capacity(cfg.batch * ac),
+        let (cond, x0) = sample_batch(
+            &self.data,
+            cfg,
+            self.obs_dim,
+            self.act_dim,
+            &mut rng,
+            &device,
         );
-        for _ in 0..cfg.batch {
-            let i = rng.random_range(0..self.data.n);
-            bo.extend_from_slice(&self.data.obs[i * oc..(i + 1) * oc]);
-            ba.extend_from_slice(&self.data.act[i * ac..(i + 1) * ac]);
-        }
-        let cond = Tensor::from_data(TensorData::new(bo, [cfg.batch, cfg.obs_steps, od]), &device);
-        let x0 = Tensor::from_data(TensorData::new(ba, [cfg.batch, cfg.horizon, ad]), &device);
         let loss = ddpm_loss(&self.model, &self.schedule, x0, cond, &mut rng);
         let lv = loss.clone().into_scalar::<f32>();
         let g = GradientsParams::from_grads(loss.backward(), &self.model);
@@ -290,7 +351,7 @@ impl Trainer {
     }
 
     fn model_device(&self) -> Device {
-        Device::flex().autodiff()
+        crate::backend::train_device()
     }
 
     /// Writes `<stem>.bpk` (weights), `<stem>.ema.bpk` (averaged weights), `<stem>.optim.bpk`
@@ -382,17 +443,64 @@ pub struct Evaluation {
     pub normalised: f64,
 }
 
+/// A policy that samples normalised action chunks from normalised observation windows.
+pub trait ChunkPolicy {
+    /// The window settings (H, To, Ta) it was trained with.
+    fn config(&self) -> &BcConfig;
+    /// Observation normaliser (its width is O).
+    fn obs_norm(&self) -> &Normalizer;
+    /// Action normaliser (its width is A).
+    fn act_norm(&self) -> &Normalizer;
+    /// Samples one chunk per condition, deterministically given `seed`.
+    ///
+    /// Shapes: `cond` `[B, To, O]` → `[B, H, A]`.
+    fn sample_chunk(&self, cond: Tensor<3>, seed: u64) -> Tensor<3>;
+}
+
+impl ChunkPolicy for DiffusionPolicy {
+    fn config(&self) -> &BcConfig {
+        &self.config
+    }
+    fn obs_norm(&self) -> &Normalizer {
+        &self.obs_norm
+    }
+    fn act_norm(&self) -> &Normalizer {
+        &self.act_norm
+    }
+    fn sample_chunk(&self, cond: Tensor<3>, seed: u64) -> Tensor<3> {
+        let s = Schedule::squared_cosine(self.config.diffusion_steps);
+        let shape = (self.config.horizon, self.act_dim);
+        sample_ddim(&self.model, &s, cond, shape, self.config.ddim_steps, seed)
+    }
+}
+
+impl ChunkPolicy for super::gmm::GmmPolicy {
+    fn config(&self) -> &BcConfig {
+        &self.config
+    }
+    fn obs_norm(&self) -> &Normalizer {
+        &self.obs_norm
+    }
+    fn act_norm(&self) -> &Normalizer {
+        &self.act_norm
+    }
+    fn sample_chunk(&self, cond: Tensor<3>, seed: u64) -> Tensor<3> {
+        self.model.sample(cond, seed)
+    }
+}
+
 /// Rolls the policy out for `episodes` episodes in `batch` environments in lockstep,
-/// replanning every Ta steps with DDIM.
+/// replanning every Ta steps (DDIM for diffusion policies).
 pub fn evaluate(
-    policy: &DiffusionPolicy,
+    policy: &impl ChunkPolicy,
     env: EnvKind,
     episodes: usize,
     seed: u64,
 ) -> Result<Evaluation, EnvError> {
-    let cfg = &policy.config;
-    let device = Device::flex();
-    let s = Schedule::squared_cosine(cfg.diffusion_steps);
+    let cfg = policy.config();
+    let (obs_norm, act_norm) = (policy.obs_norm(), policy.act_norm());
+    let (obs_dim, act_dim) = (obs_norm.lo.len(), act_norm.lo.len());
+    let device = crate::backend::device();
     let mut envs = (0..episodes)
         .map(|_| Locomotion::new(LocomotionConfig::new(env)))
         .collect::<Result<Vec<_>, _>>()?;
@@ -413,36 +521,28 @@ pub fn evaluate(
         for &k in &active {
             for o in &hist[k] {
                 let of: Vec<f32> = o.iter().map(|&x| x as f32).collect();
-                policy.obs_norm.normalize(&of, &mut cond);
+                obs_norm.normalize(&of, &mut cond);
             }
         }
         let cond = Tensor::from_data(
-            TensorData::new(cond, [active.len(), cfg.obs_steps, policy.obs_dim]),
+            TensorData::new(cond, [active.len(), cfg.obs_steps, obs_dim]),
             &device,
         );
-        let chunk = sample_ddim(
-            &policy.model,
-            &s,
-            cond,
-            (cfg.horizon, policy.act_dim),
-            cfg.ddim_steps,
-            seed ^ round.wrapping_mul(0x9E37),
-        );
+        let chunk = policy.sample_chunk(cond, seed ^ round.wrapping_mul(0x9E37));
         round += 1;
         let chunk: Vec<f32> = chunk.into_data().try_to_vec::<f32>().expect("f32 tensor");
-        let per = cfg.horizon * policy.act_dim;
+        let per = cfg.horizon * act_dim;
         for j in 0..cfg.act_steps {
             for (i, &k) in active.iter().enumerate() {
                 if done[k] {
                     continue;
                 }
                 let row = cfg.obs_steps - 1 + j;
-                let a: Vec<f64> = (0..policy.act_dim)
+                let a: Vec<f64> = (0..act_dim)
                     .map(|d| {
-                        policy.act_norm.denormalize(
-                            d,
-                            chunk[i * per + row.min(cfg.horizon - 1) * policy.act_dim + d],
-                        ) as f64
+                        act_norm
+                            .denormalize(d, chunk[i * per + row.min(cfg.horizon - 1) * act_dim + d])
+                            as f64
                     })
                     .collect();
                 let st = envs[k].step(&a);

@@ -8,7 +8,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use super::mlp::EpsMlp;
+use super::net::EpsModel;
 use super::schedule::Schedule;
 
 /// Standard-normal noise of `shape` from `rng`.
@@ -43,7 +43,7 @@ pub fn q_sample(s: &Schedule, x0: Tensor<3>, t: &[usize], eps: Tensor<3>) -> Ten
 ///
 /// Shapes: `x0` `[B, H, A]` (normalised to [−1, 1]), `cond` `[B, To, O]` → scalar `[1]`.
 pub fn ddpm_loss(
-    model: &EpsMlp,
+    model: &impl EpsModel,
     s: &Schedule,
     x0: Tensor<3>,
     cond: Tensor<3>,
@@ -54,16 +54,22 @@ pub fn ddpm_loss(
     let t: Vec<usize> = (0..b).map(|_| rng.random_range(0..s.len())).collect();
     let eps = normal(rng, [b, h, a], &device);
     let xt = q_sample(s, x0, &t, eps.clone());
-    let pred = model.forward(xt, &t, cond);
+    let pred = model.predict(xt, &t, cond);
     (pred - eps).powf_scalar(2.0).mean()
 }
 
 /// x̂₀ = (x_t − √(1 − ᾱ_t) ε_θ(x_t, t)) / √ᾱ_t, clipped to [−1, 1].
 ///
 /// Shapes: `x` `[B, H, A]`, `cond` `[B, To, O]` → `[B, H, A]`.
-fn clipped_x0(model: &EpsMlp, s: &Schedule, x: Tensor<3>, t: usize, cond: Tensor<3>) -> Tensor<3> {
+fn clipped_x0(
+    model: &impl EpsModel,
+    s: &Schedule,
+    x: Tensor<3>,
+    t: usize,
+    cond: Tensor<3>,
+) -> Tensor<3> {
     let [b, _, _] = x.dims();
-    let eps = model.forward(x.clone(), &vec![t; b], cond);
+    let eps = model.predict(x.clone(), &vec![t; b], cond);
     let ab = s.alphas_cumprod[t];
     ((x - eps * (1.0 - ab).sqrt() as f32) / ab.sqrt() as f32).clamp(-1.0, 1.0)
 }
@@ -80,7 +86,7 @@ fn start_noise(cond: &Tensor<3>, shape: (usize, usize), seed: u64) -> (ChaCha8Rn
 ///
 /// Shapes: `cond` `[B, To, O]` → `[B, H, A]` with (H, A) = `shape`.
 pub fn sample_ddpm(
-    model: &EpsMlp,
+    model: &impl EpsModel,
     s: &Schedule,
     cond: Tensor<3>,
     shape: (usize, usize),
@@ -104,7 +110,7 @@ pub fn sample_ddpm(
 ///
 /// Shapes: `cond` `[B, To, O]` → `[B, H, A]`.
 pub fn sample_ddim(
-    model: &EpsMlp,
+    model: &impl EpsModel,
     s: &Schedule,
     cond: Tensor<3>,
     shape: (usize, usize),

@@ -58,28 +58,10 @@ pub fn step_embedding(t: &[usize], dim: usize, device: &Device) -> Tensor<2> {
     Tensor::from_data(TensorData::new(v, [t.len(), 2 * half]), device)
 }
 
-/// burn draws initial weights from a per-backend global RNG (possibly lazily, when a
-/// parameter is first read). Seeding, initialising and reading every parameter under one
-/// lock keeps concurrent initialisations (parallel tests, several models) reproducible.
-static INIT_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-/// Reads every float parameter, forcing burn's lazy initialisation.
-struct Touch;
-
-impl burn::module::ModuleVisitor for Touch {
-    fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
-        let _ = param.val();
-    }
-}
-
 impl EpsMlpConfig {
     /// Builds the network with weights drawn from `seed`, reproducibly.
     pub fn init_seeded(&self, device: &Device, seed: u64) -> EpsMlp {
-        let _guard = INIT_LOCK.lock().unwrap_or_else(|e| e.into_inner());
-        device.seed(seed);
-        let m = self.init(device);
-        m.visit(&mut Touch);
-        m
+        super::net::init_seeded(device, seed, || self.init(device))
     }
 
     /// Builds the network on `device` from the backend's current RNG state (see

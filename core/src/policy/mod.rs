@@ -4,7 +4,10 @@
 pub mod bc;
 pub mod diffusion;
 pub mod ema;
+pub mod gmm;
 pub mod mlp;
+pub mod net;
 pub mod schedule;
+pub mod transformer;
 
 pub use schedule::Schedule;

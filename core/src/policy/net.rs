@@ -1,0 +1,117 @@
+//! The ε-network of a diffusion policy: the quick MLP or the obs-as-cond transformer, one
+//! module type so training, checkpoints and sampling need no special cases.
+
+use burn::module::Module;
+use burn::tensor::{Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+use super::mlp::{EpsMlp, EpsMlpConfig};
+use super::transformer::{EpsTransformer, EpsTransformerConfig};
+
+/// Anything that predicts the noise of a noisy action chunk.
+pub trait EpsModel {
+    /// Shapes: `noisy` `[B, H, A]`, `t` B diffusion steps, `cond` `[B, To, O]` → `[B, H, A]`.
+    fn predict(&self, noisy: Tensor<3>, t: &[usize], cond: Tensor<3>) -> Tensor<3>;
+}
+
+impl EpsModel for EpsMlp {
+    fn predict(&self, noisy: Tensor<3>, t: &[usize], cond: Tensor<3>) -> Tensor<3> {
+        self.forward(noisy, t, cond)
+    }
+}
+
+impl EpsModel for EpsTransformer {
+    fn predict(&self, noisy: Tensor<3>, t: &[usize], cond: Tensor<3>) -> Tensor<3> {
+        self.forward(noisy, t, cond)
+    }
+}
+
+/// Which ε-network a policy uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum NetKind {
+    /// [`EpsMlp`]: fast, for quick presets.
+    #[default]
+    Mlp,
+    /// [`EpsTransformer`]: Chi et al.'s transformer, obs-as-cond.
+    Transformer,
+}
+
+impl std::str::FromStr for NetKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "mlp" => Ok(NetKind::Mlp),
+            "transformer" => Ok(NetKind::Transformer),
+            _ => Err(format!(
+                "unknown network `{s}`: expected mlp or transformer"
+            )),
+        }
+    }
+}
+
+/// The ε-network, either kind.
+#[derive(Module, Debug)]
+pub enum EpsNet {
+    /// The MLP.
+    Mlp(EpsMlp),
+    /// The transformer.
+    Transformer(EpsTransformer),
+}
+
+impl EpsModel for EpsNet {
+    fn predict(&self, noisy: Tensor<3>, t: &[usize], cond: Tensor<3>) -> Tensor<3> {
+        match self {
+            EpsNet::Mlp(m) => m.forward(noisy, t, cond),
+            EpsNet::Transformer(m) => m.forward(noisy, t, cond),
+        }
+    }
+}
+
+/// Settings of either network.
+#[derive(Debug, Clone, PartialEq)]
+pub enum EpsNetConfig {
+    /// MLP settings.
+    Mlp(EpsMlpConfig),
+    /// Transformer settings.
+    Transformer(EpsTransformerConfig),
+}
+
+impl EpsNetConfig {
+    /// Builds the network on `device` from the backend's current RNG state.
+    pub fn init(&self, device: &Device) -> EpsNet {
+        match self {
+            EpsNetConfig::Mlp(c) => EpsNet::Mlp(c.init(device)),
+            EpsNetConfig::Transformer(c) => EpsNet::Transformer(c.init(device)),
+        }
+    }
+
+    /// Builds the network with weights drawn from `seed`, reproducibly.
+    pub fn init_seeded(&self, device: &Device, seed: u64) -> EpsNet {
+        init_seeded(device, seed, || self.init(device))
+    }
+}
+
+/// burn draws initial weights from a per-backend global RNG (possibly lazily, when a
+/// parameter is first read). Seeding, initialising and reading every parameter under one
+/// lock keeps concurrent initialisations (parallel tests, several models) reproducible.
+static INIT_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Reads every float parameter, forcing burn's lazy initialisation.
+struct Touch;
+
+impl burn::module::ModuleVisitor for Touch {
+    fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+        let _ = param.val();
+    }
+}
+
+/// Runs `init` with the backend RNG of `device` seeded by `seed`, under a process-wide
+/// lock, and materialises every parameter before releasing it.
+pub fn init_seeded<M: Module>(device: &Device, seed: u64, init: impl FnOnce() -> M) -> M {
+    let _guard = INIT_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    device.seed(seed);
+    let m = init();
+    m.visit(&mut Touch);
+    m
+}
