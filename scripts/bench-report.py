@@ -37,6 +37,9 @@ for sample in sorted(crit.glob("*/*/new/sample.json")):
     group, name = sample.parts[-4], sample.parts[-3]
     rows.append((f"{group}/{name}", statistics.median(per), quantile(per, 0.1), quantile(per, 0.9), len(per)))
 
+params_file = Path(os.environ.get("CARGO_TARGET_DIR", root / "target")) / "policy-params.json"
+params = json.loads(params_file.read_text()) if params_file.exists() else {}
+
 # Reference timings from other stacks, measured in the same `make bench` run.
 gym = Path(os.environ.get("CARGO_TARGET_DIR", root / "target")) / "gym-speed.json"
 ours = {n: m for n, m, *_ in rows}
@@ -67,6 +70,8 @@ lines = [
     "|---|---|---|---|---|",
 ]
 lines += [f"| `{n}` | {fmt(m)} | {fmt(a)} | {fmt(b)} | {k} |" for n, m, a, b, k in rows]
+if params:
+    lines += ["", "Parameters of the benchmarked ε-networks: " + ", ".join(f"`{k}` {v:,}" for k, v in params.items()) + "."]
 if extra:
     lines += ["", "gymnasium 1.4.0 + mujoco 3.17.0 (Python) on the same workload, same run:", ""] + extra
 out.parent.mkdir(exist_ok=True)

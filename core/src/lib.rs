@@ -8,6 +8,7 @@
 //!
 //! The crate knows nothing of any user interface; the `uapa` binary is a thin layer over it.
 
+pub mod align;
 pub mod annotators;
 pub mod backend;
 pub mod datasets;

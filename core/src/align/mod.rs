@@ -1,0 +1,4 @@
+//! Preference alignment of a policy against a frozen reference (paper §4): Diff-CPL,
+//! Diff-UAPA and the baselines, over iterative rounds.
+
+pub mod loss;
