@@ -3,3 +3,6 @@
 
 pub mod data;
 pub mod loss;
+pub mod method;
+pub mod protocol;
+pub mod train;

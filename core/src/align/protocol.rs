@@ -1,0 +1,253 @@
+//! The iterative protocol (Def. 3.1, §5): R rounds, each aligning θ on that round's votes,
+//! the learning rate reset every round, the reference fixed; the Beta prior estimated once
+//! on all votes (-C) or every round on the votes so far (-I).
+
+use serde::Serialize;
+
+use super::data::{counts_in_rounds, round_pairs, SegmentWindows};
+use super::method::{AlignConfig, PriorKind, PriorVariant};
+use super::train::{Aligner, NonFinite, Reference, Terms};
+use crate::envs::locomotion::EnvError;
+use crate::envs::EnvKind;
+use crate::policy::bc::{evaluate, Evaluation};
+use crate::prefs::PreferenceSet;
+use crate::prior::comparator::{fit_comparator, ComparatorConfig};
+use crate::prior::model::{
+    predict_prior, train_prior, BetaPriorConfig, BetaPriorNet, PriorTrainConfig,
+};
+
+/// Ties count half a win and half a loss in the prior's vote counts.
+const TIE_WEIGHT: f64 = 0.5;
+
+/// Something the protocol reports while it runs.
+pub enum Event<'a> {
+    /// The prior of a round was estimated (per-segment (α, β)); `losses` of its fit if any.
+    Prior {
+        /// Round.
+        round: usize,
+        /// The fit's loss curve (empty for counts / uniform).
+        losses: &'a [f32],
+    },
+    /// An optimiser step finished.
+    Step {
+        /// Round.
+        round: usize,
+        /// Step within the round.
+        step: usize,
+        /// Its loss terms.
+        terms: &'a Terms,
+        /// Its learning rate.
+        lr: f64,
+    },
+    /// A round finished.
+    Round(&'a RoundResult),
+}
+
+/// Per-pair results after a round.
+#[derive(Debug, Clone, Serialize)]
+pub struct PairResult {
+    /// Pair id in the set.
+    pub pair: u32,
+    /// Share of this round's votes for the first segment (ties as configured).
+    pub y: f32,
+    /// Regret margin A(first) − A(second) under the round's θ.
+    pub margin: f64,
+    /// The margin's sign disagrees with the majority of the round's votes.
+    pub contradicts: bool,
+}
+
+/// What one round produced.
+#[derive(Debug, Clone, Serialize)]
+pub struct RoundResult {
+    /// Round index.
+    pub round: usize,
+    /// Pairs aligned on.
+    pub pairs: usize,
+    /// Mean loss terms over the round's last 10 % of steps.
+    pub terms: Terms,
+    /// The prior (α_τ, β_τ) per segment used in the round.
+    pub priors: Vec<(f64, f64)>,
+    /// Implicit advantage A(τ) per segment after the round.
+    pub advantages: Vec<f64>,
+    /// Per pair of the round.
+    pub margins: Vec<PairResult>,
+    /// Evaluation in MuJoCo after the round, when asked for.
+    pub eval: Option<Evaluation>,
+}
+
+/// Why a protocol run stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum ProtocolError {
+    /// A loss became NaN or infinite.
+    #[error(transparent)]
+    NonFinite(#[from] NonFinite),
+    /// Evaluation failed.
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    /// The set has no votes to align on.
+    #[error("the preference set has no votes in round {0}")]
+    NoVotes(usize),
+}
+
+/// Estimates the per-segment prior for `round`; `prev` carries the ELBO network across
+/// rounds for -I.
+pub fn estimate_prior(
+    cfg: &AlignConfig,
+    set: &PreferenceSet,
+    data: &SegmentWindows,
+    round: u16,
+    prev: Option<BetaPriorNet>,
+) -> (Vec<(f64, f64)>, Option<BetaPriorNet>, Vec<f32>) {
+    let (won, lost) = match cfg.variant {
+        PriorVariant::Once => counts_in_rounds(set, |_| true, TIE_WEIGHT),
+        PriorVariant::Incremental => counts_in_rounds(set, |r| r <= round, TIE_WEIGHT),
+    };
+    match cfg.prior {
+        PriorKind::Uniform => (vec![(1.0, 1.0); data.segments], None, vec![]),
+        PriorKind::Counts => (
+            won.iter()
+                .zip(&lost)
+                .map(|(w, l)| (1.0 + w, 1.0 + l))
+                .collect(),
+            None,
+            vec![],
+        ),
+        PriorKind::Elbo => {
+            let net = prev.unwrap_or_else(|| {
+                BetaPriorConfig::new(data.obs_dim + data.act_dim, data.max_len.max(1))
+                    .with_width(cfg.prior_width)
+                    .with_heads(cfg.prior_heads)
+                    .with_layers(cfg.prior_layers)
+                    .init_seeded(&crate::backend::device(), cfg.seed ^ 0xB7A)
+            });
+            let tc = PriorTrainConfig::new()
+                .with_steps(cfg.prior_steps)
+                .with_batch(cfg.prior_batch)
+                .with_lr(cfg.prior_lr)
+                .with_seed(cfg.seed ^ ((round as u64) << 8));
+            let (net, losses) = train_prior(net, data, &won, &lost, &tc);
+            (predict_prior(&net, data), Some(net), losses)
+        }
+        PriorKind::Comparator => {
+            let rounds: Vec<u16> = match cfg.variant {
+                PriorVariant::Once => set.rounds(),
+                PriorVariant::Incremental => {
+                    set.rounds().into_iter().filter(|&r| r <= round).collect()
+                }
+            };
+            let cc = ComparatorConfig::new()
+                .with_steps(cfg.prior_steps)
+                .with_lr(cfg.prior_lr)
+                .with_seed(cfg.seed ^ 0xC0);
+            let (priors, losses) = fit_comparator(set, data, &rounds, &cc);
+            (priors, None, losses)
+        }
+    }
+}
+
+/// Runs the protocol on the rounds of `set` (at most `rounds`), reporting through `on`.
+/// With `eval = Some((env, episodes, seed))` θ is evaluated in MuJoCo after every round.
+pub fn run_protocol(
+    reference: Reference,
+    set: &PreferenceSet,
+    data: SegmentWindows,
+    cfg: &AlignConfig,
+    rounds: usize,
+    eval: Option<(EnvKind, usize, u64)>,
+    mut on: impl FnMut(Event<'_>),
+) -> Result<Vec<RoundResult>, ProtocolError> {
+    let mut al = Aligner::new(reference, data, cfg.clone());
+    let set_rounds = set.rounds();
+    let mut prior_net = None;
+    let mut priors = Vec::new();
+    let mut out = Vec::new();
+    for (r, &round) in set_rounds.iter().take(rounds).enumerate() {
+        let pairs = round_pairs(set, round, cfg.ties);
+        if pairs.is_empty() {
+            return Err(ProtocolError::NoVotes(round as usize));
+        }
+        let triples: Vec<(usize, usize, f32)> = pairs
+            .iter()
+            .map(|&(p, y)| {
+                let pr = set.pairs[p as usize];
+                (pr.a as usize, pr.b as usize, y)
+            })
+            .collect();
+        if cfg.method.uses_prior() && (r == 0 || cfg.variant == PriorVariant::Incremental) {
+            let (p, net, losses) = estimate_prior(cfg, set, al.data(), round, prior_net.take());
+            prior_net = net;
+            priors = p;
+            al.set_priors(&priors);
+            on(Event::Prior {
+                round: r,
+                losses: &losses,
+            });
+        }
+        al.start_round(r);
+        let mut tail = Vec::new();
+        for k in 0..cfg.steps {
+            let lr = cfg.lr_at(k);
+            let t = al.train_step(&triples)?;
+            on(Event::Step {
+                round: r,
+                step: k,
+                terms: &t,
+                lr,
+            });
+            if k + (cfg.steps / 10).max(1) >= cfg.steps {
+                tail.push(t);
+            }
+        }
+        let adv = al.advantages(cfg.seed ^ 0xADD ^ r as u64, 1);
+        let margins = triples
+            .iter()
+            .zip(&pairs)
+            .map(|(&(a, b, y), &(p, _))| {
+                let m = adv[a] - adv[b];
+                PairResult {
+                    pair: p,
+                    y,
+                    margin: m,
+                    contradicts: y != 0.5 && ((m > 0.0) != (y > 0.5)),
+                }
+            })
+            .collect();
+        let eval = match eval {
+            Some((env, episodes, seed)) if episodes > 0 => Some(match al.policy() {
+                Reference::Diffusion(p) => evaluate(&p, env, episodes, seed)?,
+                Reference::Gmm(p) => evaluate(&p, env, episodes, seed)?,
+            }),
+            _ => None,
+        };
+        let res = RoundResult {
+            round: r,
+            pairs: pairs.len(),
+            terms: mean_terms(&tail),
+            priors: if cfg.method.uses_prior() {
+                priors.clone()
+            } else {
+                vec![]
+            },
+            advantages: adv,
+            margins,
+            eval,
+        };
+        on(Event::Round(&res));
+        out.push(res);
+    }
+    Ok(out)
+}
+
+fn mean_terms(ts: &[Terms]) -> Terms {
+    let n = ts.len().max(1) as f64;
+    let mut m = Terms::default();
+    for t in ts {
+        m.total += t.total / n;
+        m.mle += t.mle / n;
+        m.prior += t.prior / n;
+        m.bc += t.bc / n;
+        m.abar += t.abar / n;
+        m.mean_abs_advantage += t.mean_abs_advantage / n;
+    }
+    m
+}

@@ -1,0 +1,437 @@
+//! One alignment run: a copy θ of the reference policy optimised on preference pairs, round
+//! after round (Def. 3.1), the reference frozen.
+//!
+//! Every step draws its pairs, diffusion steps and noise from its own ChaCha8 stream
+//! (seed, round, step), so a run is deterministic and a round can be repeated exactly.
+
+use burn::module::Module;
+use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::data::{Discount, SegmentWindows};
+use super::loss::{diffusion_advantage, likelihood_advantage, mle_loss, prior_loss, AbarEstimator};
+use super::method::AlignConfig;
+use crate::policy::bc::{BcConfig, DiffusionPolicy};
+use crate::policy::diffusion::{normal, q_sample};
+use crate::policy::gmm::{GmmNet, GmmPolicy};
+use crate::policy::net::{EpsModel, EpsNet};
+use crate::policy::Schedule;
+
+/// A reference policy to align.
+#[derive(Debug, Clone)]
+pub enum Reference {
+    /// A diffusion policy (Diff-* methods).
+    Diffusion(DiffusionPolicy),
+    /// A Gaussian-mixture policy (BET-* methods).
+    Gmm(GmmPolicy),
+}
+
+impl Reference {
+    /// The BC settings (windows) of the policy.
+    pub fn bc_config(&self) -> &BcConfig {
+        match self {
+            Reference::Diffusion(p) => &p.config,
+            Reference::Gmm(p) => &p.config,
+        }
+    }
+}
+
+/// The loss terms of one step (means over the batch's pairs).
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct Terms {
+    /// The optimised total.
+    pub total: f64,
+    /// The preference likelihood term (Eq. 11).
+    pub mle: f64,
+    /// The prior terms of winner and loser (Eq. 15), before the weight; 0 when unused.
+    pub prior: f64,
+    /// The BC / forward-KL term, before its weight; 0 when unused.
+    pub bc: f64,
+    /// The Ā estimate used.
+    pub abar: f64,
+    /// Mean |A| over the batch's segments.
+    pub mean_abs_advantage: f64,
+}
+
+/// Training produced a non-finite number.
+#[derive(Debug, thiserror::Error)]
+#[error("alignment diverged in round {round} at step {step}: the {term} term is {value}; lower `lr` or `alpha`")]
+pub struct NonFinite {
+    /// Round.
+    pub round: usize,
+    /// Step in the round.
+    pub step: usize,
+    /// Which term.
+    pub term: &'static str,
+    /// Its value.
+    pub value: f64,
+}
+
+enum Learner {
+    Diffusion {
+        theta: EpsNet,
+        reference: EpsNet,
+        schedule: Schedule,
+    },
+    Gmm {
+        theta: GmmNet,
+        reference: GmmNet,
+    },
+}
+
+/// An alignment in progress.
+pub struct Aligner {
+    /// Settings.
+    pub config: AlignConfig,
+    learner: Learner,
+    base: Reference,
+    data: SegmentWindows,
+    weights: Vec<f32>,
+    priors: Vec<(f32, f32)>,
+    abar: AbarEstimator,
+    opt: ModuleOptimizer,
+    /// Current round.
+    pub round: usize,
+    /// Steps done in the current round.
+    pub step: usize,
+}
+
+/// What a forward pass over a batch of segments gives.
+struct Forward {
+    /// A(τ) per segment `[N]`.
+    a: Tensor<1>,
+    /// Mean ε-prediction error (or negative log-likelihood) of θ per element of the valid
+    /// windows: the BC / forward-KL term `[1]`.
+    bc: Tensor<1>,
+}
+
+impl Aligner {
+    /// Starts from θ = the reference.
+    pub fn new(reference: Reference, data: SegmentWindows, config: AlignConfig) -> Self {
+        let discount = if config.method.mean_windows() {
+            Discount::Mean
+        } else {
+            Discount::Gamma(config.gamma as f32)
+        };
+        let weights = data.weights(discount);
+        let learner = match &reference {
+            Reference::Diffusion(p) => Learner::Diffusion {
+                theta: p.model.clone().train(),
+                reference: p.model.clone(),
+                schedule: Schedule::squared_cosine(p.config.diffusion_steps),
+            },
+            Reference::Gmm(p) => Learner::Gmm {
+                theta: p.model.clone().train(),
+                reference: p.model.clone(),
+            },
+        };
+        let priors = vec![(1.0, 1.0); data.segments];
+        Aligner {
+            abar: AbarEstimator::new(config.abar, config.abar_rho),
+            opt: AdamWConfig::new()
+                .with_weight_decay(config.weight_decay as f32)
+                .init(),
+            config,
+            learner,
+            base: reference,
+            data,
+            weights,
+            priors,
+            round: 0,
+            step: 0,
+        }
+    }
+
+    /// The segment windows being aligned on.
+    pub fn data(&self) -> &SegmentWindows {
+        &self.data
+    }
+
+    /// Sets the per-segment Beta prior parameters (α_τ, β_τ).
+    pub fn set_priors(&mut self, priors: &[(f64, f64)]) {
+        self.priors = priors.iter().map(|&(a, b)| (a as f32, b as f32)).collect();
+    }
+
+    /// Starts round `r`: a fresh optimiser (the learning rate schedule restarts) and a fresh
+    /// Ā estimate; θ carries over.
+    pub fn start_round(&mut self, r: usize) {
+        self.round = r;
+        self.step = 0;
+        self.opt = AdamWConfig::new()
+            .with_weight_decay(self.config.weight_decay as f32)
+            .init();
+        self.abar = AbarEstimator::new(self.config.abar, self.config.abar_rho);
+    }
+
+    fn rng(&self, salt: u64) -> ChaCha8Rng {
+        ChaCha8Rng::seed_from_u64(
+            self.config.seed
+                ^ salt
+                ^ ((self.round as u64) << 40)
+                ^ (self.step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+        )
+    }
+
+    /// Windows of segments `segs`: (conditions, chunks, weights `[N, W]`, valid mask).
+    fn gather(
+        &self,
+        segs: &[usize],
+        device: &Device,
+    ) -> (Tensor<3>, Tensor<3>, Tensor<2>, Vec<f32>) {
+        let d = &self.data;
+        let (w, oc, ac) = (d.windows, d.obs_steps * d.obs_dim, d.horizon * d.act_dim);
+        let (mut o, mut a, mut wt, mut valid) = (
+            Vec::with_capacity(segs.len() * w * oc),
+            Vec::with_capacity(segs.len() * w * ac),
+            Vec::with_capacity(segs.len() * w),
+            Vec::with_capacity(segs.len() * w),
+        );
+        for &s in segs {
+            o.extend_from_slice(&d.obs[s * w * oc..(s + 1) * w * oc]);
+            a.extend_from_slice(&d.act[s * w * ac..(s + 1) * w * ac]);
+            wt.extend_from_slice(&self.weights[s * w..(s + 1) * w]);
+            valid.extend(d.valid[s * w..(s + 1) * w].iter().map(|&v| v as u8 as f32));
+        }
+        let n = segs.len() * w;
+        (
+            Tensor::from_data(TensorData::new(o, [n, d.obs_steps, d.obs_dim]), device),
+            Tensor::from_data(TensorData::new(a, [n, d.horizon, d.act_dim]), device),
+            Tensor::from_data(TensorData::new(wt, [segs.len(), w]), device),
+            valid,
+        )
+    }
+
+    /// A(τ) of segments `segs` and θ's BC term, on `device` (autodiff to train).
+    fn forward(
+        &self,
+        segs: &[usize],
+        rng: &mut ChaCha8Rng,
+        device: &Device,
+        plain: &Device,
+    ) -> Forward {
+        let (cond, x0, weights, valid) = self.gather(segs, device);
+        let (n, w) = (segs.len(), self.data.windows);
+        let nv = valid.iter().sum::<f32>().max(1.0);
+        let valid_t = Tensor::<1>::from_data(TensorData::new(valid.clone(), [n * w]), device);
+        let elems = (self.data.horizon * self.data.act_dim) as f32;
+        match &self.learner {
+            Learner::Diffusion {
+                theta,
+                reference,
+                schedule,
+            } => {
+                let [_, h, a] = x0.dims();
+                let t: Vec<usize> = (0..n * w)
+                    .map(|_| rng.random_range(0..schedule.len()))
+                    .collect();
+                let eps = normal(rng, [n * w, h, a], plain);
+                let eps_data = eps.to_data();
+                let x0_plain = Tensor::<3>::from_data(x0.to_data(), plain);
+                let cond_plain = Tensor::<3>::from_data(cond.to_data(), plain);
+                // The reference sees exactly θ's noisy input, step and noise.
+                let xt_plain = q_sample(schedule, x0_plain, &t, eps.clone());
+                let ref_err = (reference.predict(xt_plain.clone(), &t, cond_plain) - eps)
+                    .powf_scalar(2.0)
+                    .sum_dim(2)
+                    .sum_dim(1)
+                    .reshape([n * w]);
+                let ref_err = Tensor::<1>::from_data(ref_err.into_data(), device);
+                let xt = Tensor::<3>::from_data(xt_plain.into_data(), device);
+                let eps = Tensor::<3>::from_data(eps_data, device);
+                let err = (theta.predict(xt, &t, cond) - eps)
+                    .powf_scalar(2.0)
+                    .sum_dim(2)
+                    .sum_dim(1)
+                    .reshape([n * w]);
+                let bc = (err.clone() * valid_t).sum() / (nv * elems);
+                let d = (err - ref_err).reshape([n, w]);
+                let scale = (self.config.alpha * schedule.len() as f64) as f32;
+                Forward {
+                    a: diffusion_advantage(d, weights, scale),
+                    bc,
+                }
+            }
+            Learner::Gmm { theta, reference } => {
+                let cond_plain = Tensor::<3>::from_data(cond.to_data(), plain);
+                let x0_plain = Tensor::<3>::from_data(x0.to_data(), plain);
+                let lp_ref = reference.log_prob(cond_plain, x0_plain);
+                let lp_ref = Tensor::<1>::from_data(lp_ref.into_data(), device);
+                let lp = theta.log_prob(cond, x0);
+                let bc = (lp.clone() * valid_t).sum().neg() / (nv * elems);
+                let lr = (lp - lp_ref).reshape([n, w]);
+                Forward {
+                    a: likelihood_advantage(lr, weights, self.config.alpha as f32),
+                    bc,
+                }
+            }
+        }
+    }
+
+    /// One optimiser step on a batch drawn from `pairs` ((first segment, second segment,
+    /// y = share of votes for the first)).
+    pub fn train_step(&mut self, pairs: &[(usize, usize, f32)]) -> Result<Terms, NonFinite> {
+        let cfg = self.config.clone();
+        let device = crate::backend::train_device();
+        let plain = crate::backend::device();
+        let mut rng = self.rng(0xA11);
+        let b = cfg.batch.min(pairs.len()).max(1);
+        let picked: Vec<(usize, usize, f32)> = (0..b)
+            .map(|_| pairs[rng.random_range(0..pairs.len())])
+            .collect();
+        let segs: Vec<usize> = picked
+            .iter()
+            .map(|p| p.0)
+            .chain(picked.iter().map(|p| p.1))
+            .collect();
+        let f = self.forward(&segs, &mut rng, &device, &plain);
+        let first = index(0..b, &device);
+        let second = index(b..2 * b, &device);
+        let y: Vec<f32> = picked.iter().map(|p| p.2).collect();
+        let y = Tensor::<1>::from_data(TensorData::new(y, [b]), &device);
+        let mle = mle_loss(
+            f.a.clone().select(0, first.clone()),
+            f.a.clone().select(0, second.clone()),
+            y,
+        )
+        .mean();
+        let mut total = mle.clone();
+        let mut terms = Terms {
+            mle: scalar(&mle),
+            mean_abs_advantage: scalar(&f.a.clone().abs().mean()),
+            ..Terms::default()
+        };
+        if cfg.method.uses_prior() {
+            let abar = self.abar.estimate(f.a.clone());
+            terms.abar = scalar(&abar);
+            let (al, be): (Vec<f32>, Vec<f32>) = segs.iter().map(|&s| self.priors[s]).unzip();
+            let n = segs.len();
+            let al = Tensor::<1>::from_data(TensorData::new(al, [n]), &device);
+            let be = Tensor::<1>::from_data(TensorData::new(be, [n]), &device);
+            // Per pair: prior(first) + prior(second) = 2 × the mean over the 2B segments.
+            let prior = prior_loss(f.a, abar, al, be).mean() * 2.0;
+            terms.prior = scalar(&prior);
+            total = total + prior * cfg.prior_weight as f32;
+        }
+        let bc_w = if cfg.method == super::method::Method::Fkpd {
+            cfg.fkpd_weight + cfg.bc_weight
+        } else {
+            cfg.bc_weight
+        };
+        if bc_w > 0.0 {
+            terms.bc = scalar(&f.bc);
+            total = total + f.bc * bc_w as f32;
+        }
+        terms.total = scalar(&total);
+        for (name, v) in [
+            ("total", terms.total),
+            ("mle", terms.mle),
+            ("prior", terms.prior),
+            ("bc", terms.bc),
+        ] {
+            if !v.is_finite() {
+                return Err(NonFinite {
+                    round: self.round,
+                    step: self.step,
+                    term: name,
+                    value: v,
+                });
+            }
+        }
+        let lr = cfg.lr_at(self.step);
+        let grads = total.backward();
+        let opt = &mut self.opt;
+        match &mut self.learner {
+            Learner::Diffusion { theta, .. } => {
+                let g = GradientsParams::from_grads(grads, &*theta);
+                *theta = opt.step(lr, theta.clone(), g);
+            }
+            Learner::Gmm { theta, .. } => {
+                let g = GradientsParams::from_grads(grads, &*theta);
+                *theta = opt.step(lr, theta.clone(), g);
+            }
+        }
+        self.step += 1;
+        Ok(terms)
+    }
+
+    /// A(τ) of every segment under the current θ (no gradient), one noise draw per window
+    /// from `seed`, averaged over `draws` draws.
+    pub fn advantages(&self, seed: u64, draws: usize) -> Vec<f64> {
+        let plain = crate::backend::device();
+        let mut out = vec![0.0; self.data.segments];
+        let ids: Vec<usize> = (0..self.data.segments).collect();
+        let frozen = self.frozen();
+        for k in 0..draws.max(1) {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (k as u64) << 32);
+            for chunk in ids.chunks(64) {
+                let f = frozen.forward(chunk, &mut rng, &plain, &plain);
+                let a: Vec<f32> = f.a.into_data().try_to_vec().expect("f32");
+                for (&s, &v) in chunk.iter().zip(&a) {
+                    out[s] += v as f64 / draws.max(1) as f64;
+                }
+            }
+        }
+        out
+    }
+
+    /// A copy whose θ lives on the plain device (for evaluation passes).
+    fn frozen(&self) -> Aligner {
+        let learner = match &self.learner {
+            Learner::Diffusion {
+                theta,
+                reference,
+                schedule,
+            } => Learner::Diffusion {
+                theta: theta.valid(),
+                reference: reference.clone(),
+                schedule: schedule.clone(),
+            },
+            Learner::Gmm { theta, reference } => Learner::Gmm {
+                theta: theta.valid(),
+                reference: reference.clone(),
+            },
+        };
+        Aligner {
+            config: self.config.clone(),
+            learner,
+            base: self.base.clone(),
+            data: self.data.clone(),
+            weights: self.weights.clone(),
+            priors: self.priors.clone(),
+            abar: self.abar.clone(),
+            opt: AdamWConfig::new().init(),
+            round: self.round,
+            step: self.step,
+        }
+    }
+
+    /// The current θ as a policy (plain device), with the reference's normalisers.
+    pub fn policy(&self) -> Reference {
+        match (&self.learner, &self.base) {
+            (Learner::Diffusion { theta, .. }, Reference::Diffusion(p)) => {
+                let mut p = p.clone();
+                p.model = theta.valid();
+                // θ is the live weights: no EMA during alignment.
+                Reference::Diffusion(p)
+            }
+            (Learner::Gmm { theta, .. }, Reference::Gmm(p)) => {
+                let mut p = p.clone();
+                p.model = theta.valid();
+                Reference::Gmm(p)
+            }
+            _ => unreachable!("learner and reference are built together"),
+        }
+    }
+}
+
+fn index(r: std::ops::Range<usize>, device: &Device) -> Tensor<1, Int> {
+    let v: Vec<i64> = r.map(|i| i as i64).collect();
+    let n = v.len();
+    Tensor::from_data(TensorData::new(v, [n]), device)
+}
+
+fn scalar(t: &Tensor<1>) -> f64 {
+    t.clone().into_scalar::<f32>() as f64
+}

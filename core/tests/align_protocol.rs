@@ -1,0 +1,166 @@
+//! The alignment protocol end to end on generated Hopper data with scripted labels: the
+//! first step of any method sees A ≡ 0 (θ starts as the reference), training fits the votes,
+//! runs are deterministic, and every method runs.
+
+use uapa_core::align::data::SegmentWindows;
+use uapa_core::align::method::{AlignConfig, Method, PriorKind};
+use uapa_core::align::protocol::{run_protocol, Event};
+use uapa_core::align::train::{Aligner, Reference};
+use uapa_core::annotators::{label, LabelSpec, Noise};
+use uapa_core::datasets::{generate, Budget, DatasetKind, GenerateSpec, PolicySet};
+use uapa_core::envs::EnvKind;
+use uapa_core::policy::bc::{train_bc, BcConfig};
+use uapa_core::policy::gmm::train_gmm;
+use uapa_core::prefs::PreferenceSet;
+use uapa_core::TrajectoryStore;
+
+fn fixture() -> (TrajectoryStore, PreferenceSet) {
+    let p = PolicySet::load(
+        &std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../datasets/policies/hopper.json"),
+    )
+    .unwrap();
+    let spec = GenerateSpec {
+        env: EnvKind::Hopper,
+        kind: DatasetKind::MediumReplay,
+        budget: Budget::Steps(4000),
+        seed: 42,
+        batch: 8,
+    };
+    let g = generate(&spec, Some(&p), &mut |_| {}).unwrap();
+    let ls = LabelSpec {
+        groups: 2,
+        rounds: 2,
+        voters: 3,
+        pairs: 120,
+        segment_len: 24,
+        noise: vec![Noise::None],
+        seed: 1,
+    };
+    let (set, _) = label(&g.store, &ls).unwrap();
+    (g.store, set)
+}
+
+fn quick() -> AlignConfig {
+    AlignConfig::new()
+        .with_steps(40)
+        .with_batch(16)
+        .with_lr(3e-4)
+        .with_prior(PriorKind::Counts)
+}
+
+#[test]
+fn alignment_starts_at_zero_advantage_fits_votes_and_is_deterministic() {
+    let (store, set) = fixture();
+    let bc = BcConfig::new()
+        .with_steps(150)
+        .with_warmup(15)
+        .with_hidden(64);
+    let pol = train_bc(&store, &bc, |_, _| {});
+    let data = SegmentWindows::build(&set, &store, &pol.obs_norm, &pol.act_norm, 8, 2, 4).unwrap();
+    assert_eq!(data.windows, 6);
+    // θ = reference at the first step: every A(τ) is 0, so the likelihood is ln 2.
+    let mut al = Aligner::new(
+        Reference::Diffusion(pol.clone()),
+        data.clone(),
+        quick().with_method(Method::DiffCpl),
+    );
+    let pairs: Vec<(usize, usize, f32)> = set
+        .pairs
+        .iter()
+        .map(|p| (p.a as usize, p.b as usize, 1.0))
+        .collect();
+    let t = al.train_step(&pairs).unwrap();
+    assert!(
+        (t.mle - std::f64::consts::LN_2).abs() < 1e-6,
+        "first MLE {}",
+        t.mle
+    );
+    assert!(t.mean_abs_advantage < 1e-6);
+
+    let run = |cfg: &AlignConfig| {
+        let mut steps = Vec::new();
+        let res = run_protocol(
+            Reference::Diffusion(pol.clone()),
+            &set,
+            data.clone(),
+            cfg,
+            2,
+            None,
+            |e| {
+                if let Event::Step { terms, .. } = e {
+                    steps.push(terms.total);
+                }
+            },
+        )
+        .unwrap();
+        (res, steps)
+    };
+    let cfg = quick();
+    let (res, steps) = run(&cfg);
+    assert_eq!(res.len(), 2);
+    assert_eq!(steps.len(), 80);
+    assert!(steps.iter().all(|x| x.is_finite()));
+    let last = &res[1];
+    let wrong = last.margins.iter().filter(|m| m.contradicts).count();
+    assert!(
+        wrong * 10 < last.margins.len() * 4,
+        "{wrong} of {} pairs contradict the noise-free votes after alignment",
+        last.margins.len()
+    );
+    assert!(
+        last.terms.mle < std::f64::consts::LN_2,
+        "MLE {}",
+        last.terms.mle
+    );
+    assert_eq!(last.priors.len(), set.segments.len());
+    let (again, steps2) = run(&cfg);
+    assert_eq!(steps, steps2, "same seed, same loss curve");
+    assert_eq!(again[1].advantages, last.advantages);
+}
+
+#[test]
+fn every_method_and_prior_runs_one_round() {
+    let (store, set) = fixture();
+    let bc = BcConfig::new()
+        .with_steps(60)
+        .with_warmup(6)
+        .with_hidden(32)
+        .with_layers(2);
+    let pol = train_bc(&store, &bc, |_, _| {});
+    let gmm = train_gmm(&store, &bc, 3, |_, _| {});
+    let data = SegmentWindows::build(&set, &store, &pol.obs_norm, &pol.act_norm, 8, 2, 4).unwrap();
+    for m in Method::ALL {
+        let reference = if m.gaussian() {
+            Reference::Gmm(gmm.clone())
+        } else {
+            Reference::Diffusion(pol.clone())
+        };
+        let priors: &[PriorKind] = if m.uses_prior() {
+            &[
+                PriorKind::Elbo,
+                PriorKind::Counts,
+                PriorKind::Uniform,
+                PriorKind::Comparator,
+            ]
+        } else {
+            &[PriorKind::Counts]
+        };
+        for &p in priors {
+            let cfg = quick()
+                .with_method(m)
+                .with_steps(5)
+                .with_prior(p)
+                .with_prior_steps(20)
+                .with_prior_width(16)
+                .with_prior_heads(2);
+            let res = run_protocol(reference.clone(), &set, data.clone(), &cfg, 1, None, |_| {})
+                .unwrap_or_else(|e| panic!("{m:?} / {p:?}: {e}"));
+            assert!(res[0].terms.total.is_finite(), "{m:?} / {p:?}");
+            if m.uses_prior() {
+                assert!(res[0].terms.prior != 0.0, "{m:?} / {p:?}: no prior term");
+                assert!(res[0].priors.iter().all(|&(a, b)| a > 0.0 && b > 0.0));
+            }
+        }
+    }
+}
