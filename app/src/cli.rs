@@ -125,6 +125,43 @@ Examples:
   uapa bc --dataset halfcheetah-medium-uapa.hdf5 --env halfcheetah --steps 20000 --out runs/hc-bc
   uapa bc --dataset hc.hdf5 --env halfcheetah --config presets/bc-paper.toml --out runs/hc-tf")]
     Bc(BcArgs),
+    /// Align a policy to preferences over iterative rounds (Algorithm 1: BC reference, Beta
+    /// prior, Diff-UAPA or a baseline), evaluated in MuJoCo after every round.
+    #[command(after_help = "\
+The config is TOML: [data] (env, dataset or [data.generate], labels or [data.label]),
+rounds, [bc], [align] (method, steps, lr, alpha, prior, variant, …), [eval]. Presets:
+presets/quick.toml (seconds), presets/demo.toml (minutes), presets/paper.toml (Table 7).
+Generated data, labels and BC references are cached in --work (default <out>/inputs).
+
+Writes a run directory: config.toml, metrics.jsonl (every loss term), status.json,
+rounds/r<k>/{segments,pairs}.csv (implicit advantages, regret margins), rounds/r<k>/eval.json
+and results.json.
+
+Examples:
+  uapa train --config presets/quick.toml --out runs/quick
+  uapa train --config presets/demo.toml --method diff-cpl --seed 43 --out runs/cpl-43
+  uapa train --config presets/paper.toml --dataset hopper-medium-replay-v2.hdf5 \\
+      --labels crowdsource_human_labels/hopper-medium-replay-v2_human_labels --out runs/t2")]
+    Train(TrainArgs),
+    /// Run a grid of methods × noise settings × seeds and write the results table.
+    #[command(after_help = "\
+The config is a train config plus top-level `methods`, `seeds` and `noise` lists. Cells
+run in order; a finished cell (its results.json exists) is never recomputed, so rerunning
+after an interruption finishes only what is missing.
+
+Writes <out>/cells/<method>-<noise>-s<seed>/ (run directories), <out>/shared/ (data, labels,
+BC references) and <out>/results.{parquet,csv,md}.
+
+Examples:
+  uapa experiment --config presets/demo-experiment.toml --out runs/exp")]
+    Experiment {
+        /// Experiment config (TOML).
+        #[arg(long, value_name = "TOML")]
+        config: PathBuf,
+        /// Experiment folder.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
     /// Evaluate a trained policy in MuJoCo (receding-horizon chunks, DDIM sampling).
     #[command(after_help = "\
 Examples:
@@ -142,6 +179,33 @@ Examples:
         #[arg(long, default_value_t = 42)]
         seed: u64,
     },
+}
+
+/// Arguments of `uapa train`.
+#[derive(Debug, clap::Args)]
+pub struct TrainArgs {
+    /// Config (TOML).
+    #[arg(long, value_name = "TOML")]
+    pub config: PathBuf,
+    /// Run directory to write.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Method: diff-uapa, diff-cpl, dpo, fkpd, bet-uapa, bet-cpl or bet-dpo [config: align.method].
+    #[arg(long)]
+    pub method: Option<String>,
+    /// Seed of the BC reference and the alignment [config: align.seed].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// A D4RL-layout dataset instead of generated data [config: data.dataset].
+    #[arg(long, value_name = "HDF5")]
+    pub dataset: Option<PathBuf>,
+    /// Label files or folders (Uni-RLHF, Preference Transformer, preference sets) instead of
+    /// scripted labels [config: data.labels].
+    #[arg(long, value_name = "PATH", num_args = 1..)]
+    pub labels: Vec<PathBuf>,
+    /// Cache of generated data, labels and BC references [default: <out>/inputs].
+    #[arg(long, value_name = "DIR")]
+    pub work: Option<PathBuf>,
 }
 
 /// Arguments of `uapa bc`.

@@ -10,7 +10,6 @@ use uapa_core::envs::ars::ArsConfig;
 use uapa_core::envs::rollout::mean_std;
 use uapa_core::envs::EnvKind;
 use uapa_core::inspect::{self, Loaded};
-use uapa_core::io::d4rl;
 
 use crate::cli::{DatasetsCmd, LabelArgs, PoliciesCmd};
 
@@ -146,19 +145,7 @@ pub fn datasets(cmd: DatasetsCmd) -> Result<()> {
         &mut |n| b.set_position(n as u64),
     )?;
     b.finish_and_clear();
-    let nq = match env {
-        EnvKind::HalfCheetah => 9,
-        EnvKind::Hopper => 6,
-    };
-    d4rl::write(
-        &out,
-        &g.store,
-        &d4rl::WriteOptions {
-            next_observations: true,
-            qpos_dim: Some(nq),
-            ..Default::default()
-        },
-    )?;
+    datasets::write_d4rl(&out, &g.store, env)?;
     let (m, sd) = mean_std(&g.returns);
     // Only complete episodes (terminal or time limit) have comparable returns.
     outln!(

@@ -1,5 +1,6 @@
 //! The `uapa` binary: a thin command-line layer over `uapa-core`.
 
+mod align;
 mod cli;
 #[macro_use]
 mod out;
@@ -139,6 +140,8 @@ fn run(cli: Cli) -> Result<()> {
         Command::Datasets(cmd) => generate::datasets(cmd),
         Command::Label(args) => generate::label(args),
         Command::Bc(args) => train::bc(args),
+        Command::Train(a) => align::train_cmd(a),
+        Command::Experiment { config, out } => align::experiment_cmd(&config, &out),
         Command::Eval {
             run,
             env,

@@ -79,6 +79,7 @@ pub fn bc(a: BcArgs) -> Result<()> {
                 loss: loss as f64,
                 lr: lr_at(&cfg, step),
                 steps_per_s: (step + 1 - first) as f64 / t0.elapsed().as_secs_f64(),
+                terms: Default::default(),
             })?;
             run.write_status(&Status {
                 phase: "train".into(),
@@ -132,7 +133,7 @@ fn bc_config(a: &BcArgs) -> Result<BcConfig> {
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .map_err(|e| anyhow!("cannot read {}: {e}", p.display()))?;
-            toml::from_str::<BcConfig>(&text)
+            uapa_core::config::from_toml::<BcConfig>(&text)
                 .map_err(|e| anyhow!("{}: not a BC config: {e}", p.display()))?
         }
         None => BcConfig::new(),

@@ -108,6 +108,16 @@ impl PolicySet {
         crate::io::write_atomic(path, &b).map_err(|e| ReadError::io(path, e))
     }
 
+    /// The committed behaviour policies of `env` (`datasets/policies/<env>.json`), built
+    /// into the library so generation works from any directory.
+    pub fn embedded(env: EnvKind) -> Self {
+        let text = match env {
+            EnvKind::HalfCheetah => include_str!("../../datasets/policies/halfcheetah.json"),
+            EnvKind::Hopper => include_str!("../../datasets/policies/hopper.json"),
+        };
+        serde_json::from_str(text).expect("the committed policy files parse")
+    }
+
     /// Reads a set written by [`PolicySet::save`].
     pub fn load(path: &Path) -> ReadResult<Self> {
         let b = std::fs::read(path).map_err(|e| ReadError::io(path, e))?;
@@ -397,4 +407,26 @@ pub enum DatasetError {
     /// A kind that needs behaviour policies was asked for without them.
     #[error("dataset kind `{0}` needs behaviour policies: pass --policies FILE (made by `uapa policies train`)")]
     NoPolicies(&'static str),
+}
+
+/// Writes a generated store as a D4RL-layout HDF5 file (with `next_observations` and the
+/// environment's `infos/qpos` width), as `uapa datasets generate` does.
+pub fn write_d4rl(
+    path: &std::path::Path,
+    store: &TrajectoryStore,
+    env: EnvKind,
+) -> crate::io::ReadResult<()> {
+    let nq = match env {
+        EnvKind::HalfCheetah => 9,
+        EnvKind::Hopper => 6,
+    };
+    crate::io::d4rl::write(
+        path,
+        store,
+        &crate::io::d4rl::WriteOptions {
+            next_observations: true,
+            qpos_dim: Some(nq),
+            ..Default::default()
+        },
+    )
 }

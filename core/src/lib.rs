@@ -11,12 +11,15 @@
 pub mod align;
 pub mod annotators;
 pub mod backend;
+pub mod config;
 pub mod datasets;
 pub mod diagnostics;
 pub mod envs;
+pub mod experiment;
 pub mod frames;
 pub mod inspect;
 pub mod io;
+pub mod pipeline;
 pub mod policy;
 pub mod prefs;
 pub mod prior;

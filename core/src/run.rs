@@ -5,7 +5,7 @@
 //! | file | written | content |
 //! |---|---|---|
 //! | `config.toml` | once, atomically | the fully resolved training config plus `[run]` (dataset, its sha256, format version) |
-//! | `metrics.jsonl` | appended, whole lines | one JSON object per logged step: `step`, `round`, `loss`, `lr`, `steps_per_s` |
+//! | `metrics.jsonl` | appended, whole lines | one JSON object per logged step: `step`, `round`, `loss`, `lr`, `steps_per_s`, and for alignment runs `terms` (each loss term by name) |
 //! | `status.json` | replaced atomically | `phase` (`train`/`eval`/`done`), `step`, `of`, `finished` |
 //! | `checkpoints/last.{bpk,ema.bpk,optim.bpk,json}` | atomically, every `--checkpoint-every` steps | weights, EMA weights, optimiser state and step, for `--resume` |
 //! | `checkpoints/final.bpk` | atomically | burn record of the ε-net used for evaluation (EMA weights by default) |
@@ -58,6 +58,19 @@ pub struct Metric {
     pub lr: f64,
     /// Throughput.
     pub steps_per_s: f64,
+    /// Every loss term by name (alignment runs: `mle`, `prior`, `bc`, `abar`); absent for BC.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub terms: std::collections::BTreeMap<String, f64>,
+}
+
+/// What `checkpoints/gmm.json` holds (Gaussian-mixture reference policies).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct GmmMeta {
+    version: u32,
+    config: BcConfig,
+    components: usize,
+    obs_norm: Normalizer,
+    act_norm: Normalizer,
 }
 
 /// What `checkpoints/final.json` holds.
@@ -216,6 +229,55 @@ impl RunDir {
             .map_err(|e| io(&j, e))
     }
 
+    /// Saves a Gaussian-mixture policy under `checkpoints/gmm.{bpk,json}`, atomically.
+    pub fn save_gmm(&self, p: &crate::policy::gmm::GmmPolicy) -> ReadResult<()> {
+        let bpk = self.path.join("checkpoints/gmm.bpk");
+        save_module(&bpk, &p.model)?;
+        let meta = GmmMeta {
+            version: RUN_VERSION,
+            config: p.config.clone(),
+            components: p.components,
+            obs_norm: p.obs_norm.clone(),
+            act_norm: p.act_norm.clone(),
+        };
+        let j = self.path.join("checkpoints/gmm.json");
+        write_atomic(&j, &serde_json::to_vec_pretty(&meta).expect("serialisable"))
+            .map_err(|e| io(&j, e))
+    }
+
+    /// Loads the policy saved by [`RunDir::save_gmm`], or `None` when there is none.
+    pub fn load_gmm(&self) -> ReadResult<Option<crate::policy::gmm::GmmPolicy>> {
+        use burn::module::Module;
+        let j = self.path.join("checkpoints/gmm.json");
+        if !j.exists() {
+            return Ok(None);
+        }
+        let b = std::fs::read(&j).map_err(|e| io(&j, e))?;
+        let meta: GmmMeta = serde_json::from_slice(&b).map_err(|e| corrupt(&j, e))?;
+        let c = &meta.config;
+        let net = crate::policy::gmm::GmmConfig::new(
+            meta.act_norm.lo.len(),
+            c.horizon,
+            meta.obs_norm.lo.len(),
+            c.obs_steps,
+        )
+        .with_components(meta.components)
+        .with_hidden(c.hidden)
+        .with_layers(c.layers);
+        let bpk = self.path.join("checkpoints/gmm.bpk");
+        let model = net
+            .init(&crate::backend::device())
+            .try_load_file(&bpk)
+            .map_err(|e| corrupt(&bpk, e))?;
+        Ok(Some(crate::policy::gmm::GmmPolicy {
+            config: meta.config,
+            components: meta.components,
+            model,
+            obs_norm: meta.obs_norm,
+            act_norm: meta.act_norm,
+        }))
+    }
+
     /// Loads the policy saved by [`RunDir::save_policy`].
     pub fn load_policy(&self) -> ReadResult<DiffusionPolicy> {
         use burn::module::Module;
@@ -249,4 +311,26 @@ impl RunDir {
             act_dim: meta.act_dim,
         })
     }
+}
+
+fn corrupt(path: &Path, e: impl std::fmt::Display) -> ReadError {
+    ReadError::Value {
+        path: path.to_path_buf(),
+        key: "/".into(),
+        detail: e.to_string(),
+        hint: "the file is missing or corrupt; rerun the step that writes it".into(),
+    }
+}
+
+/// Writes a module's burn record to `path` atomically (temporary file, then rename).
+pub fn save_module<M: burn::module::Module>(path: &Path, m: &M) -> ReadResult<()> {
+    let tmp = crate::io::tmp_path(path);
+    m.clone().save_file(&tmp).map_err(|e| corrupt(path, e))?;
+    // burn may add its extension to the file name it was given.
+    let written = if tmp.exists() {
+        tmp.clone()
+    } else {
+        tmp.with_extension("bpk")
+    };
+    std::fs::rename(&written, path).map_err(|e| io(path, e))
 }

@@ -583,3 +583,104 @@ fn bc_resume_continues_a_stopped_run_exactly() {
     };
     assert_eq!(eval(&a), eval(&b));
 }
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// `uapa train` on the quick preset: data generated, labelled, BC reference, Beta prior,
+/// two rounds of Diff-UAPA evaluated in MuJoCo, all written as a run directory.
+#[test]
+fn train_quick_preset_writes_an_alignment_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let preset = repo().join("presets/quick.toml");
+    let o = run(&[
+        "train",
+        "--config",
+        preset.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("diff-uapa seed 42 on hopper"),
+        "{}",
+        text(&o.stdout)
+    );
+    let status: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("status.json")).unwrap()).unwrap();
+    assert_eq!(status["finished"], true);
+    assert_eq!(status["phase"], "done");
+    let cfg: toml::Table =
+        toml::from_str(&std::fs::read_to_string(out.join("config.toml")).unwrap()).unwrap();
+    assert_eq!(cfg["align"]["method"].as_str(), Some("diff-uapa"));
+    assert_eq!(
+        cfg["run"]["dataset_sha256"].as_str().map(str::len),
+        Some(64)
+    );
+    let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
+    let lines: Vec<serde_json::Value> = metrics
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(lines.len() >= 12, "{} metric lines", lines.len());
+    assert!(lines
+        .iter()
+        .all(|m| m["terms"]["mle"].is_number() && m["terms"]["prior"].is_number()));
+    assert_eq!(lines.last().unwrap()["round"], 1);
+    for r in ["r0", "r1"] {
+        let seg = std::fs::read_to_string(out.join("rounds").join(r).join("segments.csv")).unwrap();
+        assert!(seg.starts_with("segment,start,len,alpha,beta,advantage\n"));
+        let pairs = std::fs::read_to_string(out.join("rounds").join(r).join("pairs.csv")).unwrap();
+        assert!(pairs.starts_with("pair,first,second,y,margin,contradicts\n"));
+        assert!(pairs.lines().count() > 50);
+        assert!(out.join("rounds").join(r).join("eval.json").exists());
+    }
+    let res: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(res["returns"].as_array().unwrap().len(), 2);
+    assert!(res["reference_return"].as_f64().unwrap() > 0.0);
+}
+
+/// `uapa experiment`: a 2 methods × 2 seeds grid on the quick preset gives a table with
+/// both methods; a rerun recomputes nothing and writes the same table.
+#[test]
+fn experiment_runs_a_grid_and_skips_finished_cells() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(repo().join("presets/quick.toml")).unwrap();
+    let cfg = dir.path().join("exp.toml");
+    std::fs::write(
+        &cfg,
+        format!("methods = [\"diff-uapa\", \"diff-cpl\"]\nseeds = [42, 43]\n{base}"),
+    )
+    .unwrap();
+    let out = dir.path().join("exp");
+    let args = [
+        "experiment",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let o = run(&args);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(
+        md.contains("| diff-uapa |") && md.contains("| diff-cpl |"),
+        "{md}"
+    );
+    assert!(md.contains("n=2"), "{md}");
+    assert!(out.join("results.parquet").exists());
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 5, "{csv}");
+    let o = run(&args);
+    assert!(o.status.success());
+    assert_eq!(
+        text(&o.stderr).matches("already finished").count(),
+        4,
+        "{}",
+        text(&o.stderr)
+    );
+    assert_eq!(std::fs::read_to_string(out.join("results.md")).unwrap(), md);
+}

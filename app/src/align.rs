@@ -1,0 +1,129 @@
+//! `uapa train` and `uapa experiment`: thin layers over `uapa_core::pipeline` and
+//! `uapa_core::experiment` with progress bars.
+
+use std::path::Path;
+
+use anyhow::{anyhow, Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use uapa_core::experiment::{run_experiment, ExperimentConfig};
+use uapa_core::pipeline::{train, Progress, TrainConfig};
+
+use crate::cli::TrainArgs;
+
+fn read_toml<T: serde::de::DeserializeOwned>(p: &Path, what: &str) -> Result<T> {
+    let text =
+        std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+    toml::from_str(&text).map_err(|e| anyhow!("{}: not a {what}: {e}", p.display()))
+}
+
+/// A progress bar fed by the pipeline's progress events.
+struct Bars {
+    bar: ProgressBar,
+}
+
+impl Bars {
+    fn new() -> Self {
+        let bar = ProgressBar::new(0);
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{prefix:>10} [{bar:30}] {pos}/{len} {msg} ({per_sec}, eta {eta})",
+            )
+            .expect("template")
+            .progress_chars("=> "),
+        );
+        Bars { bar }
+    }
+
+    fn on(&self, p: Progress<'_>) {
+        match p {
+            Progress::Phase { name, of } => {
+                self.bar.reset();
+                self.bar.set_length(of as u64);
+                self.bar.set_prefix(name.to_string());
+                self.bar.set_message("");
+            }
+            Progress::Tick { done, msg } => {
+                self.bar.set_position(done as u64);
+                if !msg.is_empty() {
+                    self.bar.set_message(msg);
+                }
+            }
+            // A hidden bar (no terminal) drops `println`: print plainly then.
+            Progress::Line(l) if self.bar.is_hidden() => eprintln!("{l}"),
+            Progress::Line(l) => self.bar.println(l),
+        }
+    }
+}
+
+/// `uapa train`.
+pub fn train_cmd(a: TrainArgs) -> Result<()> {
+    uapa_core::backend::Backend::from_env()?.device()?;
+    // An experiment config works too: its grid keys are left out.
+    let text = std::fs::read_to_string(&a.config)
+        .with_context(|| format!("cannot read {}", a.config.display()))?;
+    let mut table: toml::Table =
+        toml::from_str(&text).map_err(|e| anyhow!("{}: not TOML: {e}", a.config.display()))?;
+    for k in ["methods", "seeds", "noise"] {
+        table.remove(k);
+    }
+    let mut cfg: TrainConfig = toml::Value::Table(table)
+        .try_into()
+        .map_err(|e| anyhow!("{}: not a train config: {e}", a.config.display()))?;
+    if let Some(m) = &a.method {
+        cfg.align.method = m.parse().map_err(|e: String| anyhow!("--method: {e}"))?;
+    }
+    if let Some(s) = a.seed {
+        cfg.align.seed = s;
+    }
+    if let Some(d) = a.dataset {
+        cfg.data.dataset = Some(d);
+    }
+    if !a.labels.is_empty() {
+        cfg.data.labels = a.labels;
+    }
+    let work = a.work.unwrap_or_else(|| a.out.join("inputs"));
+    let bars = Bars::new();
+    let t0 = std::time::Instant::now();
+    let r = train(&cfg, &a.out, &work, &mut |p| bars.on(p))?;
+    bars.bar.finish_and_clear();
+    let fmt = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:.1}"))
+            .collect::<Vec<_>>()
+            .join(" → ")
+    };
+    crate::outln!(
+        "{} seed {} on {}: reference return {}; return per round {}; normalised {}",
+        r.method,
+        r.seed,
+        r.env,
+        r.reference_return.map_or("–".into(), |x| format!("{x:.1}")),
+        fmt(&r.returns),
+        fmt(&r.normalised)
+    );
+    crate::outln!(
+        "{:.1} s; run in {}",
+        t0.elapsed().as_secs_f64(),
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// `uapa experiment`.
+pub fn experiment_cmd(config: &Path, out: &Path) -> Result<()> {
+    uapa_core::backend::Backend::from_env()?.device()?;
+    let cfg: ExperimentConfig = read_toml(config, "experiment config")?;
+    let bars = Bars::new();
+    let t0 = std::time::Instant::now();
+    let rows = run_experiment(&cfg, out, &mut |p| bars.on(p))?;
+    bars.bar.finish_and_clear();
+    let table = std::fs::read_to_string(out.join("results.md")).unwrap_or_default();
+    crate::outln!("{table}");
+    crate::outln!(
+        "{} cells in {:.1} s; results in {}",
+        rows.len(),
+        t0.elapsed().as_secs_f64(),
+        out.join("results.{parquet,csv,md}").display()
+    );
+    Ok(())
+}

@@ -1,0 +1,99 @@
+//! Partial configuration files: burn's `Config` derive deserialises only complete configs,
+//! so TOML tables are laid over the defaults first. A key that is not a field is an error
+//! naming the fields there are.
+
+use serde::de::{DeserializeOwned, Error as _};
+use serde::{Deserialize, Deserializer, Serialize};
+
+/// A config with a default value (the quick preset's).
+pub trait Defaulted: Serialize + DeserializeOwned {
+    /// The defaults.
+    fn defaults() -> Self;
+}
+
+impl Defaulted for crate::policy::bc::BcConfig {
+    fn defaults() -> Self {
+        Self::new()
+    }
+}
+
+impl Defaulted for crate::align::method::AlignConfig {
+    fn defaults() -> Self {
+        Self::new()
+    }
+}
+
+/// Lays `user` over `base`, table by table; errors on keys `base` does not have.
+fn overlay(base: &mut toml::Value, user: toml::Value, path: &str) -> Result<(), String> {
+    match (base, user) {
+        (toml::Value::Table(b), toml::Value::Table(u)) => {
+            for (k, v) in u {
+                let Some(slot) = b.get_mut(&k) else {
+                    let mut keys: Vec<&String> = b.keys().collect();
+                    keys.sort();
+                    let keys: Vec<&str> = keys.iter().map(|s| s.as_str()).collect();
+                    return Err(format!(
+                        "unknown field `{path}{k}`; expected one of: {}",
+                        keys.join(", ")
+                    ));
+                };
+                // Integers are accepted where the default is a float (`lr = 1`).
+                match (&*slot, v) {
+                    (toml::Value::Float(_), toml::Value::Integer(i)) => {
+                        *slot = toml::Value::Float(i as f64)
+                    }
+                    (toml::Value::Table(_), v @ toml::Value::Table(_)) => {
+                        overlay(slot, v, &format!("{path}{k}."))?
+                    }
+                    (_, v) => *slot = v,
+                }
+            }
+            Ok(())
+        }
+        (b, u) => {
+            *b = u;
+            Ok(())
+        }
+    }
+}
+
+/// Parses `text` as `T`, missing fields taking their defaults.
+pub fn from_toml<T: Defaulted>(text: &str) -> Result<T, String> {
+    let user: toml::Value = toml::from_str(text).map_err(|e| e.to_string())?;
+    merged(user)
+}
+
+fn merged<T: Defaulted>(user: toml::Value) -> Result<T, String> {
+    let mut base = toml::Value::try_from(T::defaults()).map_err(|e| e.to_string())?;
+    overlay(&mut base, user, "")?;
+    base.try_into().map_err(|e: toml::de::Error| e.to_string())
+}
+
+/// `#[serde(deserialize_with = "…")]` for a field of a [`Defaulted`] config type.
+pub fn deserialize_defaulted<'de, D: Deserializer<'de>, T: Defaulted>(d: D) -> Result<T, D::Error> {
+    let user = toml::Value::deserialize(d)?;
+    merged(user).map_err(D::Error::custom)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::align::method::{AlignConfig, Method};
+    use crate::policy::bc::BcConfig;
+
+    #[test]
+    fn partial_tables_take_defaults_and_unknown_keys_fail() {
+        let c: BcConfig = from_toml("steps = 10\nlr = 1").unwrap();
+        assert_eq!((c.steps, c.lr, c.batch), (10, 1.0, BcConfig::new().batch));
+        let a: AlignConfig = from_toml("method = \"diff-cpl\"").unwrap();
+        assert_eq!(a.method, Method::DiffCpl);
+        assert_eq!(a.steps, AlignConfig::new().steps);
+        let e = from_toml::<BcConfig>("stepz = 3").unwrap_err();
+        assert!(
+            e.contains("unknown field `stepz`") && e.contains("steps"),
+            "{e}"
+        );
+        let e = from_toml::<AlignConfig>("method = \"nope\"").unwrap_err();
+        assert!(e.contains("nope"), "{e}");
+    }
+}

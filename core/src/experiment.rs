@@ -1,0 +1,279 @@
+//! Experiments: methods × noise settings × seeds of one [`TrainConfig`], each cell a run
+//! directory, summarised as the paper's tables (mean ± std over seeds).
+//!
+//! Layout of an experiment folder:
+//!
+//! | path | content |
+//! |---|---|
+//! | `experiment.toml` | the resolved [`ExperimentConfig`] |
+//! | `shared/` | data, labels and BC references shared by the cells |
+//! | `cells/<method>-<noise>-s<seed>/` | one alignment run directory per cell |
+//! | `results.parquet`, `results.csv`, `results.md` | one row per cell / the table |
+//!
+//! A cell whose `results.json` exists is finished and never recomputed.
+
+use std::path::{Path, PathBuf};
+
+use polars::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::align::method::Method;
+use crate::pipeline::{train, PipelineError, Progress, TrainConfig, TrainResult};
+
+/// An experiment grid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentConfig {
+    /// Methods (names as in `align.method`).
+    #[serde(default = "default_methods")]
+    pub methods: Vec<String>,
+    /// Seeds (the paper: 42, 43, 44).
+    #[serde(default = "default_seeds")]
+    pub seeds: Vec<u64>,
+    /// Label noise settings, one column group each (replacing `data.label.noise`); empty:
+    /// the base config's labels only.
+    #[serde(default)]
+    pub noise: Vec<String>,
+    /// The base configuration of every cell.
+    #[serde(flatten)]
+    pub base: TrainConfig,
+}
+
+fn default_methods() -> Vec<String> {
+    vec!["diff-uapa".into(), "diff-cpl".into()]
+}
+
+fn default_seeds() -> Vec<u64> {
+    vec![42, 43, 44]
+}
+
+/// One cell of the grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Cell {
+    /// Method.
+    pub method: Method,
+    /// Noise setting (the label noise string), or `labels` for given label files.
+    pub noise: String,
+    /// Seed.
+    pub seed: u64,
+    /// The cell's full config.
+    pub config: TrainConfig,
+}
+
+impl Cell {
+    /// Its folder name under `cells/`.
+    pub fn name(&self) -> String {
+        let noise: String = self
+            .noise
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '.' {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect();
+        format!("{}-{}-s{}", self.method.name(), noise, self.seed)
+    }
+}
+
+impl ExperimentConfig {
+    /// The cells in a fixed order (method, noise, seed).
+    pub fn cells(&self) -> Result<Vec<Cell>, PipelineError> {
+        let noises: Vec<Option<String>> = if self.noise.is_empty() {
+            vec![None]
+        } else {
+            self.noise.iter().cloned().map(Some).collect()
+        };
+        let mut out = Vec::new();
+        for m in &self.methods {
+            let method: Method = m.parse().map_err(PipelineError::Config)?;
+            for n in &noises {
+                for &seed in &self.seeds {
+                    let mut c = self.base.clone();
+                    c.align.method = method;
+                    c.align.seed = seed;
+                    let noise = match n {
+                        Some(n) => {
+                            c.data.label.noise = n.clone();
+                            n.clone()
+                        }
+                        None if c.data.labels.is_empty() => c.data.label.noise.clone(),
+                        None => "labels".into(),
+                    };
+                    out.push(Cell {
+                        method,
+                        noise,
+                        seed,
+                        config: c,
+                    });
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// A finished cell's row of the results.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CellResult {
+    /// The cell.
+    pub cell: Cell,
+    /// Its results.
+    pub result: TrainResult,
+}
+
+/// Runs every unfinished cell of `cfg` in `dir`, in order; `progress` gets each cell's
+/// progress, prefixed by a `Line` naming the cell.
+pub fn run_experiment(
+    cfg: &ExperimentConfig,
+    dir: &Path,
+    progress: &mut dyn FnMut(Progress<'_>),
+) -> Result<Vec<CellResult>, PipelineError> {
+    std::fs::create_dir_all(dir).map_err(|e| crate::io::ReadError::io(dir, e))?;
+    let p = dir.join("experiment.toml");
+    let text = toml::to_string_pretty(cfg).map_err(|e| PipelineError::Config(e.to_string()))?;
+    crate::io::write_atomic(&p, text.as_bytes()).map_err(|e| crate::io::ReadError::io(&p, e))?;
+    let cells = cfg.cells()?;
+    let shared = dir.join("shared");
+    let mut out = Vec::with_capacity(cells.len());
+    for (i, cell) in cells.into_iter().enumerate() {
+        let cdir = dir.join("cells").join(cell.name());
+        let result = match read_result(&cdir) {
+            Some(r) => {
+                progress(Progress::Line(format!(
+                    "cell {} ({}) already finished",
+                    i + 1,
+                    cell.name()
+                )));
+                r
+            }
+            None => {
+                progress(Progress::Line(format!("cell {} ({})", i + 1, cell.name())));
+                train(&cell.config, &cdir, &shared, progress)?
+            }
+        };
+        out.push(CellResult { cell, result });
+    }
+    write_tables(dir, &out)?;
+    Ok(out)
+}
+
+/// The results of a finished cell, if any.
+pub fn read_result(dir: &Path) -> Option<TrainResult> {
+    let b = std::fs::read(dir.join("results.json")).ok()?;
+    serde_json::from_slice(&b).ok()
+}
+
+/// One row per cell: method, noise, seed, final return / std / normalised score, reference
+/// return, contradicting share.
+pub fn cell_frame(rows: &[CellResult]) -> PolarsResult<DataFrame> {
+    let last = |v: &Vec<f64>| v.last().copied().unwrap_or(f64::NAN);
+    df!(
+        "method" => rows.iter().map(|r| r.cell.method.name()).collect::<Vec<_>>(),
+        "noise" => rows.iter().map(|r| r.cell.noise.clone()).collect::<Vec<_>>(),
+        "seed" => rows.iter().map(|r| r.cell.seed).collect::<Vec<_>>(),
+        "return" => rows.iter().map(|r| last(&r.result.returns)).collect::<Vec<_>>(),
+        "return_std" => rows.iter().map(|r| last(&r.result.return_std)).collect::<Vec<_>>(),
+        "normalised" => rows.iter().map(|r| last(&r.result.normalised)).collect::<Vec<_>>(),
+        "reference_return" => rows.iter().map(|r| r.result.reference_return.unwrap_or(f64::NAN)).collect::<Vec<_>>(),
+        "contradicting" => rows.iter().map(|r| last(&r.result.contradicting)).collect::<Vec<_>>(),
+    )
+}
+
+/// Mean and sample standard deviation.
+pub fn mean_std(x: &[f64]) -> (f64, f64) {
+    let n = x.len() as f64;
+    let m = x.iter().sum::<f64>() / n;
+    let v = if x.len() > 1 {
+        x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    (m, v.sqrt())
+}
+
+/// The table of the paper's shape: one row per method, one column per noise setting,
+/// "mean ± std" of the final normalised score over seeds (returns in parentheses); the best
+/// mean per column in bold.
+pub fn markdown_table(rows: &[CellResult]) -> String {
+    let mut methods: Vec<Method> = Vec::new();
+    let mut noises: Vec<String> = Vec::new();
+    for r in rows {
+        if !methods.contains(&r.cell.method) {
+            methods.push(r.cell.method);
+        }
+        if !noises.contains(&r.cell.noise) {
+            noises.push(r.cell.noise.clone());
+        }
+    }
+    let stat = |m: Method, n: &str| {
+        let xs: Vec<f64> = rows
+            .iter()
+            .filter(|r| r.cell.method == m && r.cell.noise == n)
+            .filter_map(|r| r.result.normalised.last().copied())
+            .collect();
+        let rs: Vec<f64> = rows
+            .iter()
+            .filter(|r| r.cell.method == m && r.cell.noise == n)
+            .filter_map(|r| r.result.returns.last().copied())
+            .collect();
+        (!xs.is_empty()).then(|| (mean_std(&xs), mean_std(&rs).0, xs.len()))
+    };
+    let mut s = String::from("| method |");
+    for n in &noises {
+        s.push_str(&format!(" {n} |"));
+    }
+    s.push_str("\n|---|");
+    s.push_str(&"---|".repeat(noises.len()));
+    s.push('\n');
+    for &m in &methods {
+        s.push_str(&format!("| {} |", m.name()));
+        for n in &noises {
+            let best = methods
+                .iter()
+                .filter_map(|&o| stat(o, n).map(|x| x.0 .0))
+                .fold(f64::NEG_INFINITY, f64::max);
+            match stat(m, n) {
+                Some(((mean, sd), ret, k)) => {
+                    let cell = format!("{mean:.1} ± {sd:.1} ({ret:.0}, n={k})");
+                    if mean == best && methods.len() > 1 {
+                        s.push_str(&format!(" **{cell}** |"));
+                    } else {
+                        s.push_str(&format!(" {cell} |"));
+                    }
+                }
+                None => s.push_str(" – |"),
+            }
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// Writes `results.parquet`, `results.csv` and `results.md`, each atomically.
+pub fn write_tables(dir: &Path, rows: &[CellResult]) -> Result<(), PipelineError> {
+    let mut df = cell_frame(rows).map_err(|e| PipelineError::Config(e.to_string()))?;
+    let write = |name: &str,
+                 f: &mut dyn FnMut(&mut Vec<u8>) -> PolarsResult<()>|
+     -> Result<PathBuf, PipelineError> {
+        let mut buf = Vec::new();
+        f(&mut buf).map_err(|e| PipelineError::Config(e.to_string()))?;
+        let p = dir.join(name);
+        crate::io::write_atomic(&p, &buf).map_err(|e| crate::io::ReadError::io(&p, e))?;
+        Ok(p)
+    };
+    write("results.parquet", &mut |b| {
+        ParquetWriter::new(b).finish(&mut df).map(|_| ())
+    })?;
+    write("results.csv", &mut |b| CsvWriter::new(b).finish(&mut df))?;
+    let md = format!(
+        "# Results\n\nFinal D4RL normalised score after the last round, mean ± std over seeds \
+         (mean return in parentheses, n = seeds).\n\n{}",
+        markdown_table(rows)
+    );
+    let p = dir.join("results.md");
+    crate::io::write_atomic(&p, md.as_bytes()).map_err(|e| crate::io::ReadError::io(&p, e))?;
+    Ok(())
+}
