@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
-# The embedded default job: generate a Hopper medium-replay dataset in MuJoCo with the
-# committed behaviour policies, label it with 4 scripted annotator groups over 4 rounds
-# (the paper's 20 % / 50 % reversal), and diagnose the preference uncertainty; then inspect
-# the real crowd labels of the shared fixtures the same way. Outputs go to reports/demo/.
-# A diffusion reference policy is then trained by BC on the generated data and evaluated in
-# MuJoCo. (Alignment joins this pipeline when it lands.)
+# The embedded default job (Algorithm 1 end to end, presets/demo.toml): generate a
+# HalfCheetah medium-replay dataset in MuJoCo with the committed behaviour policies, label it
+# with 4 scripted annotator groups over 4 rounds with the paper's reversal noise (20 % of
+# pairs per round, 50 % reversal), train the diffusion BC reference, fit the Beta prior,
+# align with Diff-UAPA and Diff-CPL round by round, evaluate in MuJoCo after every round and
+# write the results table. Then the real crowd labels of the shared fixtures are inspected
+# and diagnosed. Outputs go to reports/demo/.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -13,16 +14,16 @@ fx="${UAPA_FIXTURES:-../shared/fixtures}"
 out=reports/demo
 mkdir -p "$out"
 
-echo "== 1. generate hopper medium-replay (20 000 transitions) in MuJoCo"
-"$uapa" datasets generate hopper --kind medium-replay --steps 20000 --seed 42 --out "$out/hopper-medium-replay-uapa.hdf5"
-"$uapa" inspect "$out/hopper-medium-replay-uapa.hdf5"
-echo; echo "== 2. label it: 4 groups x 4 rounds x 3 voters, reversal 20 % / 50 %"
-"$uapa" label "$out/hopper-medium-replay-uapa.hdf5" --groups 4 --rounds 4 --noise reversal:0.2:0.5 --seed 42 -o "$out/hopper-scripted.prefs.json"
-echo; echo "== 3. diagnose"
-"$uapa" diagnose "$out/hopper-scripted.prefs.json" --dataset "$out/hopper-medium-replay-uapa.hdf5" --out "$out/diagnose-scripted" --top 5
-
-echo; echo "== 4. reference policy: diffusion BC on the generated data (quick preset), evaluated in MuJoCo"
-"$uapa" bc --dataset "$out/hopper-medium-replay-uapa.hdf5" --env hopper --steps 500 --eval-episodes 5 --out "$out/runs/hopper-bc"
+echo "== 1. Diff-UAPA vs Diff-CPL on generated HalfCheetah data (presets/demo.toml)"
+start=$(date +%s)
+"$uapa" experiment --config presets/demo.toml --out "$out/experiment"
+echo "(experiment wall time: $(( $(date +%s) - start )) s)"
+exp="$out/experiment"
+echo; echo "== 2. preference diagnostics of the labels the methods were aligned on"
+"$uapa" diagnose "$exp"/shared/labels-*.json --dataset "$exp"/shared/halfcheetah-*.hdf5 --out "$out/diagnose-scripted" --top 5
+echo
+echo "Results: $exp/results.md (also .parquet, .csv); one run directory per cell in $exp/cells/"
+echo "(per-round metrics.jsonl, rounds/r<k>/segments.csv and pairs.csv, results.json)."
 
 if [ ! -d "$fx" ]; then
   echo; echo "demo: the shared fixtures are not at $fx (set UAPA_FIXTURES); skipping the real-label part"
@@ -35,7 +36,7 @@ scripted="$fx/clean_offline_rlhf/generated_fake_labels/hopper-medium-replay-v2_f
 pt="$fx/preference_transformer/human_label/hopper-medium-replay-v2"
 lift="$fx/robosuite141/robosuite/models/assets/demonstrations/lift/demo.hdf5"
 
-echo "== 5. real Uni-RLHF crowd labels"; "$uapa" inspect "$crowd"
+echo "== 3. real Uni-RLHF crowd labels"; "$uapa" inspect "$crowd"
 echo; echo "== Preference Transformer labels"; "$uapa" inspect "$pt"
 echo; echo "== robosuite Lift demos"; "$uapa" inspect "$lift"
 echo; echo "== crowd + scripted teacher as two groups of one preference set"

@@ -2,13 +2,14 @@
 //! sizes (H = 8 × A = 6, To = 2 × O = 17) with the quick MLP ε-net (batch 256) and the
 //! transformer ε-net at the medium (4 layers) and paper (Chi et al.'s 8 layers) sizes,
 //! width 256, 4 heads, feed-forward 1024; and one DDIM action-chunk sample (10 steps) at
-//! batch 1 and 64 for both networks. Parameter counts are printed for the report.
+//! batch 1 and 64 for both networks. Parameter counts go to target/policy-params.json.
+//! The backend is `UAPA_BACKEND`'s (flex by default).
 
 use std::hint::black_box;
 
 use burn::module::Module;
 use burn::optim::{AdamWConfig, GradientsParams};
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Tensor, TensorData};
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -50,7 +51,7 @@ fn bench(c: &mut Criterion) {
     let s = Schedule::squared_cosine(100);
     let mut params = serde_json::Map::new();
     for (name, cfg, b) in nets() {
-        let device = Device::flex().autodiff();
+        let device = uapa_core::backend::train_device();
         let mut model = cfg.init_seeded(&device, 1);
         params.insert(name.into(), model.num_params().into());
         let mut opt = AdamWConfig::new().init();
@@ -67,7 +68,7 @@ fn bench(c: &mut Criterion) {
         if name == "transformer_medium" {
             continue;
         }
-        let plain = Device::flex();
+        let plain = uapa_core::backend::device();
         let net = cfg.init_seeded(&plain, 1);
         for batch in [1usize, 64] {
             let cond = Tensor::from_data(

@@ -97,3 +97,39 @@ mod tests {
         assert!(e.contains("nope"), "{e}");
     }
 }
+
+#[cfg(test)]
+mod preset_tests {
+    /// Every committed preset parses as a train config (grid keys aside) and as an
+    /// experiment config.
+    #[test]
+    fn presets_parse() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../presets");
+        let mut n = 0;
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_none_or(|x| x != "toml")
+                || p.file_name().unwrap().to_string_lossy().starts_with("bc-")
+            {
+                continue;
+            }
+            let text = std::fs::read_to_string(&p).unwrap();
+            let exp: crate::experiment::ExperimentConfig =
+                toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            assert!(!exp.cells().unwrap().is_empty());
+            let mut t: toml::Table = toml::from_str(&text).unwrap();
+            for k in ["methods", "seeds", "noise"] {
+                t.remove(k);
+            }
+            let _: crate::pipeline::TrainConfig = toml::Value::Table(t)
+                .try_into()
+                .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            n += 1;
+        }
+        assert!(n >= 3, "presets found: {n}");
+        for name in ["bc-quick.toml", "bc-paper.toml"] {
+            let text = std::fs::read_to_string(dir.join(name)).unwrap();
+            super::from_toml::<crate::policy::bc::BcConfig>(&text).unwrap();
+        }
+    }
+}

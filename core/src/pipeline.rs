@@ -408,7 +408,7 @@ pub fn reference(
     let mut t = Trainer::new(store, &bc);
     while t.step < bc.steps {
         let l = t.step();
-        if t.step % 20 == 0 {
+        if t.step.is_multiple_of(20) {
             progress(Progress::Tick {
                 done: t.step,
                 msg: format!("loss {l:.4}"),

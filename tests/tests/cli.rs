@@ -684,3 +684,106 @@ fn experiment_runs_a_grid_and_skips_finished_cells() {
     );
     assert_eq!(std::fs::read_to_string(out.join("results.md")).unwrap(), md);
 }
+
+/// Writes Uni-RLHF label pickles exactly as Uni-RLHF does (numpy arrays: `indices_1`,
+/// `indices_2` segment starts in D4RL's qlearning row space, `human_label` 0/1/−1), from a
+/// scripted teacher on the file's rewards, with the venv's numpy and h5py.
+const UNI_RLHF_WRITER: &str = r#"
+import pickle, sys
+import h5py, numpy as np
+path, out, n, length = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+with h5py.File(path, "r") as f:
+    r = f["rewards"][:]
+    timeouts = f["timeouts"][:]
+# D4RL qlearning_dataset: the last row and time-out rows are dropped.
+q = np.array([i for i in range(len(r) - 1) if not timeouts[i]])
+rq = r[q]
+rng = np.random.default_rng(0)
+i1 = rng.integers(0, len(q) - length, n)
+i2 = rng.integers(0, len(q) - length, n)
+s1 = np.array([rq[a:a + length].sum() for a in i1])
+s2 = np.array([rq[b:b + length].sum() for b in i2])
+label = np.where(np.abs(s1 - s2) < 1e-3, -1, (s2 > s1).astype(int))
+tail = f"_domain_mujoco_env_hopper-medium-replay-v2_num_{n}_len_{length}_0123456789abcdef0123456789abcdef.pkl"
+for name, v in (("indices_1", i1), ("indices_2", i2), ("human_label", label)):
+    with open(f"{out}/{name}{tail}", "wb") as fh:
+        pickle.dump(v, fh)
+"#;
+
+/// The paper's Table 2 path: a D4RL-layout file plus labels in the exact Uni-RLHF layout
+/// (qlearning index space) run through `uapa train --dataset … --labels …`.
+#[test]
+fn train_runs_on_a_d4rl_file_with_uni_rlhf_labels() {
+    let py = repo().join(".deps/venv-gym/bin/python");
+    if !py.exists() {
+        println!("SKIP: {} missing (make test creates it)", py.display());
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("hopper-medium-replay-v2.hdf5");
+    let o = run(&[
+        "datasets",
+        "generate",
+        "hopper",
+        "--kind",
+        "medium-replay",
+        "--steps",
+        "3000",
+        "--seed",
+        "3",
+        "--out",
+        data.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let labels = dir.path().join("hopper-medium-replay-v2_human_labels");
+    std::fs::create_dir(&labels).unwrap();
+    let w = std::process::Command::new(&py)
+        .args([
+            "-c",
+            UNI_RLHF_WRITER,
+            data.to_str().unwrap(),
+            labels.to_str().unwrap(),
+            "80",
+            "20",
+        ])
+        .output()
+        .unwrap();
+    assert!(w.status.success(), "{}", text(&w.stderr));
+    let o = run(&[
+        "inspect",
+        labels.to_str().unwrap(),
+        "--dataset",
+        data.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("d4rl-qlearning"),
+        "{}",
+        text(&o.stdout)
+    );
+    let out = dir.path().join("run");
+    let preset = repo().join("presets/quick.toml");
+    let o = run(&[
+        "train",
+        "--config",
+        preset.to_str().unwrap(),
+        "--dataset",
+        data.to_str().unwrap(),
+        "--labels",
+        labels.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let res: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("results.json")).unwrap()).unwrap();
+    // Uni-RLHF labels are one round.
+    assert_eq!(res["returns"].as_array().unwrap().len(), 1, "{res}");
+    let pairs = std::fs::read_to_string(out.join("rounds/r0/pairs.csv")).unwrap();
+    assert!(pairs.lines().count() > 70, "{pairs}");
+    let cfg = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(
+        cfg.contains("hopper-medium-replay-v2_human_labels"),
+        "{cfg}"
+    );
+}

@@ -20,6 +20,8 @@ use crate::policy::net::{EpsModel, EpsNet};
 use crate::policy::Schedule;
 
 /// A reference policy to align.
+// One or two of these live per run; boxing would only add indirection.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum Reference {
     /// A diffusion policy (Diff-* methods).
@@ -69,6 +71,7 @@ pub struct NonFinite {
     pub value: f64,
 }
 
+#[allow(clippy::large_enum_variant)] // one per aligner
 enum Learner {
     Diffusion {
         theta: EpsNet,

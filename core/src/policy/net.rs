@@ -51,6 +51,8 @@ impl std::str::FromStr for NetKind {
 }
 
 /// The ε-network, either kind.
+// burn's Module derive needs the modules inline (no Box); there are few instances.
+#[allow(clippy::large_enum_variant)]
 #[derive(Module, Debug)]
 pub enum EpsNet {
     /// The MLP.
