@@ -1,5 +1,34 @@
 //! Preference alignment of a policy against a frozen reference (paper §4): Diff-CPL,
 //! Diff-UAPA and the baselines, over iterative rounds.
+//!
+//! # Choices and deviations (paper, then the public code)
+//!
+//! - **Windows for time steps.** Eq. 11 sums ε-errors over the steps of a segment; a chunked
+//!   diffusion policy predicts H-step chunks, so a segment is cut into windows every
+//!   `stride` steps (BC's window layout) and Σ_t γ^t becomes Σ_w γ^{s_w} over window starts.
+//!   The error of a window sums over its H × A chunk elements (‖·‖²₂ of the paper).
+//! - **Ā is the mean** over the preference set (Eq. 13). Computing it exactly needs a pass
+//!   over every segment per step; we blend the batch mean (with gradient) with a moving
+//!   average of earlier batch means (no gradient), reset every round (`AbarMode::Ema`,
+//!   tested to track the set mean with less spread than one batch). The public code sums
+//!   over the batch instead (`abar = "sum"`); `"batch"` uses the batch mean alone.
+//! - **Each segment keeps its own prior.** Priors are indexed by segment id, so swapping the
+//!   roles of winner and loser never swaps their (α_τ, β_τ) (the public code loses this).
+//! - **The ELBO's loser term** "−E log φ(τ^l)" of Eq. 17 is read as the loser's Bernoulli
+//!   likelihood E log(1 − φ) (see `prior::elbo`).
+//! - **The prior loss includes the Beta normaliser** ln B(α+1, β+1): a constant for θ, kept so
+//!   the reported value is a true negative log density. Its weight is `prior_weight` (1 in
+//!   the paper).
+//! - **Votes and ties enter as soft labels**: y = share of the round's votes for the first
+//!   segment, ties counting ½ for each (`ties = "half"`) or left out (`"drop"`).
+//! - **The reference** is BC on the whole dataset (the preference segments are a subset of
+//!   it); Algorithm 1 says BC on D_pref.
+//! - **Baselines.** Diffusion-DPO uses the per-window mean of the error differences,
+//!   undiscounted; FKPD adds θ's ε-prediction loss on the segments' own actions as its
+//!   forward-KL estimate (weight `fkpd_weight`); BET-* replace ε-errors by the
+//!   log-likelihood ratio of a Gaussian-mixture chunk policy (CPL's form, scale α).
+//! - **θ's live weights** are evaluated after each round (no EMA during alignment), and the
+//!   learning rate restarts (warm-up + cosine) every round.
 
 pub mod data;
 pub mod loss;
