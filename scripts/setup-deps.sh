@@ -11,7 +11,8 @@ mujoco_dir="$root/.deps/mujoco/lib"
 say() { printf 'setup: %s\n' "$*" >&2; }
 
 # --- apt packages -----------------------------------------------------------
-apt_pkgs=(libhdf5-dev pkg-config)
+# fonts-dejavu-core: the TTF font report figures are rendered with (PNG text).
+apt_pkgs=(libhdf5-dev pkg-config fonts-dejavu-core)
 missing=()
 for p in "${apt_pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -127,3 +127,34 @@ pub fn experiment_cmd(config: &Path, out: &Path) -> Result<()> {
     );
     Ok(())
 }
+
+/// `uapa report`.
+pub fn report_cmd(
+    input: &Path,
+    formats: &str,
+    out: Option<&Path>,
+    dataset: Option<&Path>,
+) -> Result<()> {
+    use uapa_core::report::{self, build, Format};
+    let formats = formats
+        .split(',')
+        .map(|f| f.parse::<Format>())
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| anyhow!("--formats: {e}"))?;
+    let kind = build::detect(input)?;
+    let rep = build::build(&kind, dataset)?;
+    let name = input
+        .file_name()
+        .map_or("report".into(), |n| n.to_string_lossy().into_owned());
+    let out = out.map_or_else(|| Path::new("reports").join(&name), Path::to_path_buf);
+    let files = report::write(&rep, &out, &formats)?;
+    crate::outln!(
+        "{}: {} figures, {} tables, {} files; open {}",
+        rep.title,
+        rep.figures.len(),
+        rep.tables.len(),
+        files.len(),
+        out.join("index.html").display()
+    );
+    Ok(())
+}

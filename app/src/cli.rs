@@ -162,6 +162,32 @@ Examples:
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
     },
+    /// Write paper-ready figures (PNG/SVG) and tables (Markdown/LaTeX) with report.md and a
+    /// self-contained index.html, for a run, an experiment or a preference set.
+    #[command(after_help = "\
+The input is detected: an experiment folder (uapa experiment), a run directory (uapa train)
+or label files / a preference set. The output holds figures/, tables/ (.md and booktabs .tex),
+report.md, index.html (figures inline) and provenance.json (sha256 of every input, git
+revision, seeds, crate versions, config). The same inputs give identical files.
+PNG text uses DejaVu Sans (fonts-dejavu-core, installed by make setup) or UAPA_FONT.
+
+Examples:
+  uapa report runs/exp --out reports/exp
+  uapa report runs/quick --formats svg
+  uapa report hopper.prefs.json --dataset hopper-medium-replay-v2.hdf5 --out reports/labels")]
+    Report {
+        /// Experiment folder, run directory, or labels.
+        input: PathBuf,
+        /// Figure formats, comma-separated.
+        #[arg(long, default_value = "png,svg")]
+        formats: String,
+        /// Output folder [default: reports/<input name>].
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Dataset of the labels (adds segment returns) when the input is labels.
+        #[arg(long, value_name = "HDF5")]
+        dataset: Option<PathBuf>,
+    },
     /// Evaluate a trained policy in MuJoCo (receding-horizon chunks, DDIM sampling).
     #[command(after_help = "\
 Examples:

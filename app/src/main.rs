@@ -141,6 +141,12 @@ fn run(cli: Cli) -> Result<()> {
         Command::Label(args) => generate::label(args),
         Command::Bc(args) => train::bc(args),
         Command::Train(a) => align::train_cmd(a),
+        Command::Report {
+            input,
+            formats,
+            out,
+            dataset,
+        } => align::report_cmd(&input, &formats, out.as_deref(), dataset.as_deref()),
         Command::Experiment { config, out } => align::experiment_cmd(&config, &out),
         Command::Eval {
             run,

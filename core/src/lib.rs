@@ -23,6 +23,7 @@ pub mod pipeline;
 pub mod policy;
 pub mod prefs;
 pub mod prior;
+pub mod report;
 pub mod run;
 pub mod sim;
 pub mod store;
