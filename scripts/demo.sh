@@ -21,9 +21,14 @@ echo "(experiment wall time: $(( $(date +%s) - start )) s)"
 exp="$out/experiment"
 echo; echo "== 2. preference diagnostics of the labels the methods were aligned on"
 "$uapa" diagnose "$exp"/shared/labels-*.json --dataset "$exp"/shared/halfcheetah-*.hdf5 --out "$out/diagnose-scripted" --top 5
+echo; echo "== 3. reports: the experiment, the Diff-UAPA run, the labels"
+"$uapa" report "$exp" --out "$out/report"
+"$uapa" report "$exp/cells/diff-uapa-reversal_0.2_0.5-s42" --out "$out/report-diff-uapa"
+"$uapa" report "$exp"/shared/labels-*.json --dataset "$exp"/shared/halfcheetah-*.hdf5 --out "$out/report-labels"
 echo
 echo "Results: $exp/results.md (also .parquet, .csv); one run directory per cell in $exp/cells/"
 echo "(per-round metrics.jsonl, rounds/r<k>/segments.csv and pairs.csv, results.json)."
+echo "Report: $out/report/index.html (self-contained; report.md, figures/*.png|svg, tables/*.md|tex)."
 
 if [ ! -d "$fx" ]; then
   echo; echo "demo: the shared fixtures are not at $fx (set UAPA_FIXTURES); skipping the real-label part"
@@ -36,12 +41,13 @@ scripted="$fx/clean_offline_rlhf/generated_fake_labels/hopper-medium-replay-v2_f
 pt="$fx/preference_transformer/human_label/hopper-medium-replay-v2"
 lift="$fx/robosuite141/robosuite/models/assets/demonstrations/lift/demo.hdf5"
 
-echo "== 3. real Uni-RLHF crowd labels"; "$uapa" inspect "$crowd"
+echo "== 4. real Uni-RLHF crowd labels"; "$uapa" inspect "$crowd"
 echo; echo "== Preference Transformer labels"; "$uapa" inspect "$pt"
 echo; echo "== robosuite Lift demos"; "$uapa" inspect "$lift"
 echo; echo "== crowd + scripted teacher as two groups of one preference set"
 "$uapa" import "$crowd" "$scripted" --out "$out/hopper-medium-replay.prefs.json"
 "$uapa" diagnose "$out/hopper-medium-replay.prefs.json" --out "$out/diagnose-uni-rlhf" --top 5
+"$uapa" report "$out/hopper-medium-replay.prefs.json" --out "$out/report-uni-rlhf"
 echo; "$uapa" export "$out/hopper-medium-replay.prefs.json" --to "$out/votes.parquet"
 "$uapa" export "$out/hopper-medium-replay.prefs.json" --to "$out/pairs.csv" --table pairs
 "$uapa" export "$lift" --to "$out/lift-episodes.csv" --table episodes

@@ -118,7 +118,9 @@ fn range(vals: impl Iterator<Item = f64>, include_zero: bool) -> (f64, f64) {
 
 /// Tick labels without trailing zeros: `30`, `0.25`, `1.5e4` stays readable.
 fn tick(v: &f64) -> String {
-    if (v - v.round()).abs() < 1e-9 {
+    if v.abs() < 1e-9 {
+        "0".into()
+    } else if (v - v.round()).abs() < 1e-9 {
         format!("{:.0}", v)
     } else {
         let s = format!("{v:.3}");
@@ -128,7 +130,9 @@ fn tick(v: &f64) -> String {
 
 /// Integer ticks only, for axes whose values are all integers (rounds, counts).
 fn int_tick(v: &f64) -> String {
-    if (v - v.round()).abs() < 1e-9 {
+    if v.abs() < 1e-9 {
+        "0".into()
+    } else if (v - v.round()).abs() < 1e-9 {
         format!("{:.0}", v)
     } else {
         String::new()
@@ -203,13 +207,20 @@ where
                 .y_label_formatter(&tick)
                 .draw()
                 .map_err(e)?;
-            for &v in vlines {
-                chart
-                    .draw_series(LineSeries::new(
+            for (i, &v) in vlines.iter().enumerate() {
+                let s = chart
+                    .draw_series(DashedLineSeries::new(
                         [(v, y0), (v, y1)],
-                        RGBColor(150, 150, 150).stroke_width(1),
+                        6,
+                        4,
+                        RGBColor(90, 90, 90).stroke_width(1),
                     ))
                     .map_err(e)?;
+                if i == 0 {
+                    s.label("round boundary").legend(|(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(90, 90, 90))
+                    });
+                }
             }
             if *diagonal {
                 chart

@@ -1,0 +1,177 @@
+//! Reports: SVGs are XML carrying their titles and axis labels, PNGs decode at the stated
+//! size, table numbers equal the results they came from, and two runs give identical files.
+
+use std::path::Path;
+
+use uapa_core::experiment::{mean_std, run_experiment, ExperimentConfig};
+use uapa_core::report::{self, build, Format};
+
+fn quick_experiment(dir: &Path) {
+    let base = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../presets/quick.toml"),
+    )
+    .unwrap();
+    let text = format!("methods = [\"diff-uapa\", \"diff-cpl\"]\nseeds = [42, 43]\n{base}");
+    let cfg: ExperimentConfig = toml::from_str(&text).unwrap();
+    run_experiment(&cfg, dir, &mut |_| {}).unwrap();
+}
+
+fn svg_texts(path: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut r = quick_xml::Reader::from_str(&text);
+    let mut out = Vec::new();
+    let mut cur: Option<String> = None;
+    loop {
+        match r.read_event() {
+            Ok(quick_xml::events::Event::Start(e)) if e.name().as_ref() == b"text" => {
+                cur = Some(String::new())
+            }
+            Ok(quick_xml::events::Event::End(e)) if e.name().as_ref() == b"text" => {
+                out.push(cur.take().unwrap_or_default().trim().to_string());
+            }
+            Ok(quick_xml::events::Event::Text(t)) => {
+                if let Some(c) = cur.as_mut() {
+                    c.push_str(&t.decode().unwrap());
+                }
+            }
+            Ok(quick_xml::events::Event::GeneralRef(g)) => {
+                if let Some(c) = cur.as_mut() {
+                    let name: &[u8] = &g;
+                    c.push(match name {
+                        b"apos" => '\'',
+                        b"amp" => '&',
+                        b"lt" => '<',
+                        b"gt" => '>',
+                        b"quot" => '"',
+                        other => panic!("unexpected entity {other:?}"),
+                    });
+                }
+            }
+            Ok(quick_xml::events::Event::Eof) => break,
+            Err(e) => panic!("{}: not XML: {e}", path.display()),
+            _ => {}
+        }
+    }
+    out
+}
+
+fn png_size(path: &Path) -> (u32, u32) {
+    let d = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut r = d.read_info().unwrap();
+    let mut buf = vec![0; r.output_buffer_size().unwrap()];
+    let info = r.next_frame(&mut buf).unwrap();
+    (info.width, info.height)
+}
+
+#[test]
+fn experiment_and_run_reports_are_valid_exact_and_deterministic() {
+    if let Err(e) = uapa_core::report::font::locate() {
+        println!("SKIP: {e}");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let exp = dir.path().join("exp");
+    quick_experiment(&exp);
+    for (input, want_figs) in [
+        (
+            exp.clone(),
+            vec!["method_comparison", "return_per_round", "training_curves"],
+        ),
+        (
+            exp.join("cells/diff-uapa-reversal_0.2_0.5-s42"),
+            vec![
+                "training_curves",
+                "beta_pdfs",
+                "regret_margins",
+                "calibration",
+                "mean_variance",
+            ],
+        ),
+    ] {
+        let kind = build::detect(&input).unwrap();
+        let rep = build::build(&kind, None).unwrap();
+        let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+        let files = report::write(&rep, &a, &[Format::Png, Format::Svg]).unwrap();
+        report::write(
+            &build::build(&kind, None).unwrap(),
+            &b,
+            &[Format::Png, Format::Svg],
+        )
+        .unwrap();
+        for f in &files {
+            let rel = f.strip_prefix(&a).unwrap();
+            assert_eq!(
+                std::fs::read(f).unwrap(),
+                std::fs::read(b.join(rel)).unwrap(),
+                "{} differs between runs",
+                rel.display()
+            );
+        }
+        for name in want_figs {
+            let fig = rep
+                .figures
+                .iter()
+                .find(|f| f.name == name)
+                .unwrap_or_else(|| panic!("no figure {name}"));
+            let texts = svg_texts(&a.join(format!("figures/{name}.svg")));
+            for want in [&fig.title, &fig.x_label, &fig.y_label] {
+                assert!(
+                    texts.iter().any(|t| t == want),
+                    "{name}.svg lacks `{want}` in {texts:?}"
+                );
+            }
+            assert_eq!(
+                png_size(&a.join(format!("figures/{name}.png"))),
+                report::figure::SIZE
+            );
+        }
+        let html = std::fs::read_to_string(a.join("index.html")).unwrap();
+        assert!(
+            html.contains("<svg") && !html.contains("<img"),
+            "index.html embeds its figures"
+        );
+        let prov: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(a.join("provenance.json")).unwrap()).unwrap();
+        assert!(prov["inputs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|x| x[1].as_str().unwrap().len() == 64));
+        std::fs::remove_dir_all(&a).unwrap();
+        std::fs::remove_dir_all(&b).unwrap();
+    }
+    // The experiment's table equals the cells' results, computed here independently.
+    let rep = build::build(&build::detect(&exp).unwrap(), None).unwrap();
+    let out = dir.path().join("t");
+    report::write(&rep, &out, &[Format::Svg]).unwrap();
+    let md = std::fs::read_to_string(out.join("tables/normalised.md")).unwrap();
+    for m in ["diff-uapa", "diff-cpl"] {
+        let xs: Vec<f64> = [42, 43]
+            .iter()
+            .map(|s| {
+                let p = exp.join(format!("cells/{m}-reversal_0.2_0.5-s{s}/results.json"));
+                let v: serde_json::Value =
+                    serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap();
+                v["normalised"]
+                    .as_array()
+                    .unwrap()
+                    .last()
+                    .unwrap()
+                    .as_f64()
+                    .unwrap()
+            })
+            .collect();
+        let (mean, sd) = mean_std(&xs);
+        let want = format!("{mean:.1} ± {sd:.1}");
+        let row = md
+            .lines()
+            .find(|l| l.starts_with(&format!("| {m} |")))
+            .unwrap();
+        assert!(row.contains(&want), "{row} lacks {want}");
+    }
+    let tex = std::fs::read_to_string(out.join("tables/normalised.tex")).unwrap();
+    assert!(
+        tex.contains("\\toprule") && tex.contains("\\textbf{"),
+        "{tex}"
+    );
+}
