@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::{anyhow, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use uapa_core::experiment::{run_experiment, ExperimentConfig};
-use uapa_core::pipeline::{train, Progress, TrainConfig};
+use uapa_core::pipeline::{train_rounds, Progress, TrainConfig};
 
 use crate::cli::TrainArgs;
 
@@ -84,8 +84,15 @@ pub fn train_cmd(a: TrainArgs) -> Result<()> {
     let work = a.work.unwrap_or_else(|| a.out.join("inputs"));
     let bars = Bars::new();
     let t0 = std::time::Instant::now();
-    let r = train(&cfg, &a.out, &work, &mut |p| bars.on(p))?;
+    let r = train_rounds(&cfg, &a.out, &work, a.stop_after_round, &mut |p| bars.on(p))?;
     bars.bar.finish_and_clear();
+    let Some(r) = r else {
+        crate::outln!(
+            "stopped; run the same command again to continue {}",
+            a.out.display()
+        );
+        return Ok(());
+    };
     let fmt = |v: &[f64]| {
         v.iter()
             .map(|x| format!("{x:.1}"))

@@ -232,6 +232,11 @@ pub struct TrainArgs {
     /// Cache of generated data, labels and BC references [default: <out>/inputs].
     #[arg(long, value_name = "DIR")]
     pub work: Option<PathBuf>,
+    /// Stop after this many more rounds, leaving a run that the same command continues
+    /// (for time-sliced jobs). Rerunning with the same settings always resumes after the
+    /// last finished round.
+    #[arg(long, value_name = "N")]
+    pub stop_after_round: Option<usize>,
 }
 
 /// Arguments of `uapa bc`.

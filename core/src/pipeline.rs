@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::align::data::SegmentWindows;
 use crate::align::method::AlignConfig;
-use crate::align::protocol::{run_protocol, Event, RoundResult};
+use crate::align::protocol::{run_protocol_from, Event, Resume, RoundResult};
 use crate::align::train::Reference;
 use crate::annotators::{label, LabelSpec, Noise};
 use crate::datasets::{generate, Budget, DatasetKind, GenerateSpec, PolicySet};
@@ -428,12 +428,28 @@ pub fn reference(
 
 /// Runs one alignment (`cfg.align.method`, `cfg.align.seed`) into `out`, with shared
 /// inputs cached in `work`.
+///
+/// A run directory with the same `config.toml` and finished rounds continues after its last
+/// finished round (θ, and the ELBO prior network for -I, are checkpointed per round), giving
+/// the same results as an uninterrupted run.
 pub fn train(
     cfg: &TrainConfig,
     out: &Path,
     work: &Path,
     progress: &mut dyn FnMut(Progress<'_>),
 ) -> Result<TrainResult, PipelineError> {
+    train_rounds(cfg, out, work, None, progress).map(|r| r.expect("all rounds run"))
+}
+
+/// [`train`], stopping after `stop_after` more rounds when given (for time-sliced jobs);
+/// `None` is returned when rounds remain.
+pub fn train_rounds(
+    cfg: &TrainConfig,
+    out: &Path,
+    work: &Path,
+    stop_after: Option<usize>,
+    progress: &mut dyn FnMut(Progress<'_>),
+) -> Result<Option<TrainResult>, PipelineError> {
     let env = env_of(cfg)?;
     let (store, data_path) = dataset(cfg, work, progress)?;
     let (set, label_paths) = preferences(cfg, &store, work)?;
@@ -470,8 +486,24 @@ pub fn train(
             data_path.display()
         ))
     })?;
+    let old_config = std::fs::read_to_string(out.join("config.toml")).ok();
     let run = RunDir::create(out)?;
     write_config(&run, cfg, &data_path, &data_sha, &label_paths)?;
+    let same = old_config
+        .is_some_and(|o| std::fs::read_to_string(out.join("config.toml")).is_ok_and(|n| n == o));
+    let resume = if same {
+        resume_state(&run, cfg, &reference, &windows)?
+    } else {
+        None
+    };
+    let first = resume.as_ref().map_or(0, |r| r.done.len());
+    if first > 0 {
+        progress(Progress::Line(format!(
+            "resuming {} after round {}",
+            out.display(),
+            first - 1
+        )));
+    }
     let rounds = cfg.rounds.min(set.rounds().len());
     if rounds == 0 {
         return Err(PipelineError::Config("the labels have no rounds".into()));
@@ -483,8 +515,9 @@ pub fn train(
         of: total,
         finished,
     };
-    run.write_status(&status("prior", 0, false))?;
-    std::fs::remove_file(run.path.join("metrics.jsonl")).ok();
+    run.write_status(&status("prior", first * cfg.align.steps, false))?;
+    run.truncate_metrics(first * cfg.align.steps)?;
+    let limit = stop_after.map_or(rounds, |n| (first + n).min(rounds));
     let reference_return = if cfg.eval.episodes > 0 {
         let e = match &reference {
             Reference::Diffusion(p) => {
@@ -507,7 +540,13 @@ pub fn train(
     let mut on_event = |e: Event<'_>| {
         let res: crate::io::ReadResult<()> = (|| {
             match e {
-                Event::Prior { round, losses } => {
+                Event::Prior { round, losses, net } => {
+                    if let Some(n) = net {
+                        crate::run::save_module(
+                            &run.path.join(format!("checkpoints/prior-r{round}.bpk")),
+                            n,
+                        )?;
+                    }
                     if let Some(l) = losses.last() {
                         progress(Progress::Line(format!(
                             "round {round}: prior fitted ({} steps, final −ELBO {l:.3})",
@@ -544,8 +583,17 @@ pub fn train(
                         run.write_status(&status("align", g + 1, false))?;
                     }
                 }
-                Event::Round(r) => {
+                Event::Round(r, theta) => {
                     write_round(&run, &set, r)?;
+                    let ck = run.path.join(format!("checkpoints/theta-r{}.bpk", r.round));
+                    match theta {
+                        Reference::Diffusion(p) => crate::run::save_module(&ck, &p.model)?,
+                        Reference::Gmm(p) => crate::run::save_module(&ck, &p.model)?,
+                    }
+                    // Written last: its presence marks the round as finished.
+                    let p = run.path.join(format!("rounds/r{}/result.json", r.round));
+                    write_atomic(&p, &serde_json::to_vec(r).expect("serialisable"))
+                        .map_err(|e| crate::io::ReadError::io(&p, e))?;
                     if let Some(e) = &r.eval {
                         progress(Progress::Line(format!(
                             "round {}: return {:.1} ± {:.1} (normalised {:.1})",
@@ -561,17 +609,22 @@ pub fn train(
         }
     };
     let eval = (cfg.eval.episodes > 0).then_some((env, cfg.eval.episodes, cfg.eval.seed));
-    let results = run_protocol(
+    let results = run_protocol_from(
         reference,
         &set,
         windows,
         &cfg.align,
-        rounds,
+        limit,
         eval,
+        resume,
         &mut on_event,
     )?;
     if let Some(e) = io_err {
         return Err(e.into());
+    }
+    if results.len() < rounds {
+        run.write_status(&status("align", results.len() * cfg.align.steps, false))?;
+        return Ok(None);
     }
     let res = TrainResult {
         method: method.name().into(),
@@ -602,7 +655,76 @@ pub fn train(
     write_atomic(&p, &serde_json::to_vec_pretty(&res).expect("serialisable"))
         .map_err(|e| crate::io::ReadError::io(&p, e))?;
     run.write_status(&status("done", total, true))?;
-    Ok(res)
+    Ok(Some(res))
+}
+
+/// The finished rounds of an existing run directory and the checkpoints after the last one.
+fn resume_state(
+    run: &RunDir,
+    cfg: &TrainConfig,
+    reference: &Reference,
+    windows: &SegmentWindows,
+) -> Result<Option<Resume>, PipelineError> {
+    use burn::module::Module;
+    let mut done: Vec<RoundResult> = Vec::new();
+    while let Ok(b) = std::fs::read(run.path.join(format!("rounds/r{}/result.json", done.len()))) {
+        match serde_json::from_slice(&b) {
+            Ok(r) => done.push(r),
+            Err(_) => break,
+        }
+    }
+    let Some(last) = done.len().checked_sub(1) else {
+        return Ok(None);
+    };
+    let bad = |p: &Path, e: String| crate::io::ReadError::Value {
+        path: p.to_path_buf(),
+        key: "/".into(),
+        detail: e,
+        hint: "delete the run directory to start over".into(),
+    };
+    let ck = run.path.join(format!("checkpoints/theta-r{last}.bpk"));
+    let theta = match reference {
+        Reference::Diffusion(p) => {
+            let mut p = p.clone();
+            p.model = p
+                .model
+                .clone()
+                .try_load_file(&ck)
+                .map_err(|e| bad(&ck, e.to_string()))?;
+            Reference::Diffusion(p)
+        }
+        Reference::Gmm(p) => {
+            let mut p = p.clone();
+            p.model = p
+                .model
+                .clone()
+                .try_load_file(&ck)
+                .map_err(|e| bad(&ck, e.to_string()))?;
+            Reference::Gmm(p)
+        }
+    };
+    // The ELBO network as of the last prior fit (-C: round 0; -I: the last round).
+    let prior_net = if cfg.align.method.uses_prior()
+        && cfg.align.prior == crate::align::method::PriorKind::Elbo
+    {
+        let fit = match cfg.align.variant {
+            crate::align::method::PriorVariant::Once => 0,
+            crate::align::method::PriorVariant::Incremental => last,
+        };
+        let p = run.path.join(format!("checkpoints/prior-r{fit}.bpk"));
+        Some(
+            crate::align::protocol::prior_net(&cfg.align, windows)
+                .try_load_file(&p)
+                .map_err(|e| bad(&p, e.to_string()))?,
+        )
+    } else {
+        None
+    };
+    Ok(Some(Resume {
+        done,
+        theta,
+        prior_net,
+    }))
 }
 
 /// Rows of the set's index space in `store`.

@@ -787,3 +787,67 @@ fn train_runs_on_a_d4rl_file_with_uni_rlhf_labels() {
         "{cfg}"
     );
 }
+
+/// A train run stopped after one round and continued gives exactly the uninterrupted run's
+/// results, metrics and round files.
+#[test]
+fn train_resumes_after_the_last_finished_round_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    let preset = repo().join("presets/quick.toml");
+    let work = dir.path().join("work");
+    let go = |out: &std::path::Path, extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--config",
+            preset.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--work",
+            work.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = run(&args);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        o
+    };
+    let full = dir.path().join("full");
+    go(&full, &[]);
+    let part = dir.path().join("part");
+    let o = go(&part, &["--stop-after-round", "1"]);
+    assert!(text(&o.stdout).contains("stopped"), "{}", text(&o.stdout));
+    assert!(!part.join("results.json").exists());
+    let status: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(part.join("status.json")).unwrap()).unwrap();
+    assert_eq!(status["finished"], false);
+    let o = go(&part, &[]);
+    assert!(text(&o.stderr).contains("resuming"), "{}", text(&o.stderr));
+    let strip = |p: &std::path::Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()
+    };
+    assert_eq!(
+        strip(&full.join("results.json")),
+        strip(&part.join("results.json"))
+    );
+    for f in [
+        "rounds/r1/pairs.csv",
+        "rounds/r1/segments.csv",
+        "rounds/r0/pairs.csv",
+    ] {
+        assert_eq!(
+            std::fs::read(full.join(f)).unwrap(),
+            std::fs::read(part.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    let losses = |p: &std::path::Path| -> Vec<(u64, f64)> {
+        std::fs::read_to_string(p.join("metrics.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| {
+                let v: serde_json::Value = serde_json::from_str(l).unwrap();
+                (v["step"].as_u64().unwrap(), v["loss"].as_f64().unwrap())
+            })
+            .collect()
+    };
+    assert_eq!(losses(&full), losses(&part));
+}

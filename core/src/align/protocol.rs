@@ -2,7 +2,7 @@
 //! the learning rate reset every round, the reference fixed; the Beta prior estimated once
 //! on all votes (-C) or every round on the votes so far (-I).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::data::{counts_in_rounds, round_pairs, SegmentWindows};
 use super::method::{AlignConfig, PriorKind, PriorVariant};
@@ -27,6 +27,8 @@ pub enum Event<'a> {
         round: usize,
         /// The fit's loss curve (empty for counts / uniform).
         losses: &'a [f32],
+        /// The ELBO network, when the prior is `elbo` (saved for -I resumes).
+        net: Option<&'a BetaPriorNet>,
     },
     /// An optimiser step finished.
     Step {
@@ -39,12 +41,12 @@ pub enum Event<'a> {
         /// Its learning rate.
         lr: f64,
     },
-    /// A round finished.
-    Round(&'a RoundResult),
+    /// A round finished; `theta` is the policy after it (to checkpoint).
+    Round(&'a RoundResult, &'a Reference),
 }
 
 /// Per-pair results after a round.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PairResult {
     /// Pair id in the set.
     pub pair: u32,
@@ -57,7 +59,7 @@ pub struct PairResult {
 }
 
 /// What one round produced.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RoundResult {
     /// Round index.
     pub round: usize,
@@ -89,6 +91,15 @@ pub enum ProtocolError {
     NoVotes(usize),
 }
 
+/// A fresh ELBO prior network for `data` (seeded by `cfg.seed`).
+pub fn prior_net(cfg: &AlignConfig, data: &SegmentWindows) -> BetaPriorNet {
+    BetaPriorConfig::new(data.obs_dim + data.act_dim, data.max_len.max(1))
+        .with_width(cfg.prior_width)
+        .with_heads(cfg.prior_heads)
+        .with_layers(cfg.prior_layers)
+        .init_seeded(&crate::backend::device(), cfg.seed ^ 0xB7A)
+}
+
 /// Estimates the per-segment prior for `round`; `prev` carries the ELBO network across
 /// rounds for -I.
 pub fn estimate_prior(
@@ -113,13 +124,7 @@ pub fn estimate_prior(
             vec![],
         ),
         PriorKind::Elbo => {
-            let net = prev.unwrap_or_else(|| {
-                BetaPriorConfig::new(data.obs_dim + data.act_dim, data.max_len.max(1))
-                    .with_width(cfg.prior_width)
-                    .with_heads(cfg.prior_heads)
-                    .with_layers(cfg.prior_layers)
-                    .init_seeded(&crate::backend::device(), cfg.seed ^ 0xB7A)
-            });
+            let net = prev.unwrap_or_else(|| prior_net(cfg, data));
             let tc = PriorTrainConfig::new()
                 .with_steps(cfg.prior_steps)
                 .with_batch(cfg.prior_batch)
@@ -145,6 +150,17 @@ pub fn estimate_prior(
     }
 }
 
+/// Where a resumed protocol continues: the results of the finished rounds, θ after the last
+/// of them and (for `elbo` priors) the prior network after it.
+pub struct Resume {
+    /// Finished rounds, in order.
+    pub done: Vec<RoundResult>,
+    /// θ after the last finished round.
+    pub theta: Reference,
+    /// The ELBO network after the last finished round (needed by -I).
+    pub prior_net: Option<BetaPriorNet>,
+}
+
 /// Runs the protocol on the rounds of `set` (at most `rounds`), reporting through `on`.
 /// With `eval = Some((env, episodes, seed))` θ is evaluated in MuJoCo after every round.
 pub fn run_protocol(
@@ -154,14 +170,41 @@ pub fn run_protocol(
     cfg: &AlignConfig,
     rounds: usize,
     eval: Option<(EnvKind, usize, u64)>,
+    on: impl FnMut(Event<'_>),
+) -> Result<Vec<RoundResult>, ProtocolError> {
+    run_protocol_from(reference, set, data, cfg, rounds, eval, None, on)
+}
+
+/// [`run_protocol`], continuing after the rounds of `resume` when given. Every step's
+/// randomness depends only on (seed, round, step) and the optimiser and Ā restart each
+/// round, so a resumed run equals an uninterrupted one.
+#[allow(clippy::too_many_arguments)]
+pub fn run_protocol_from(
+    reference: Reference,
+    set: &PreferenceSet,
+    data: SegmentWindows,
+    cfg: &AlignConfig,
+    rounds: usize,
+    eval: Option<(EnvKind, usize, u64)>,
+    resume: Option<Resume>,
     mut on: impl FnMut(Event<'_>),
 ) -> Result<Vec<RoundResult>, ProtocolError> {
-    let mut al = Aligner::new(reference, data, cfg.clone());
+    let (mut al, mut out, mut prior_net) = match resume {
+        Some(r) => (
+            Aligner::with_theta(reference, &r.theta, data, cfg.clone()),
+            r.done,
+            r.prior_net,
+        ),
+        None => (Aligner::new(reference, data, cfg.clone()), Vec::new(), None),
+    };
     let set_rounds = set.rounds();
-    let mut prior_net = None;
-    let mut priors = Vec::new();
-    let mut out = Vec::new();
-    for (r, &round) in set_rounds.iter().take(rounds).enumerate() {
+    let first = out.len();
+    let mut priors = out.last().map(|r| r.priors.clone()).unwrap_or_default();
+    if !priors.is_empty() {
+        al.set_priors(&priors);
+    }
+    // -C fits once, before round 0: a resume after it reuses the saved priors.
+    for (r, &round) in set_rounds.iter().enumerate().take(rounds).skip(first) {
         let pairs = round_pairs(set, round, cfg.ties);
         if pairs.is_empty() {
             return Err(ProtocolError::NoVotes(round as usize));
@@ -181,6 +224,7 @@ pub fn run_protocol(
             on(Event::Prior {
                 round: r,
                 losses: &losses,
+                net: prior_net.as_ref(),
             });
         }
         al.start_round(r);
@@ -232,7 +276,7 @@ pub fn run_protocol(
             margins,
             eval,
         };
-        on(Event::Round(&res));
+        on(Event::Round(&res, &al.policy()));
         out.push(res);
     }
     Ok(out)

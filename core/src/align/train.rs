@@ -41,7 +41,7 @@ impl Reference {
 }
 
 /// The loss terms of one step (means over the batch's pairs).
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Terms {
     /// The optimised total.
     pub total: f64,
@@ -111,6 +111,25 @@ struct Forward {
 }
 
 impl Aligner {
+    /// Continues from θ = `theta` (a policy of the same shape as the reference, e.g. the θ
+    /// saved after an earlier round).
+    pub fn with_theta(
+        reference: Reference,
+        theta: &Reference,
+        data: SegmentWindows,
+        config: AlignConfig,
+    ) -> Self {
+        let mut al = Aligner::new(reference, data, config);
+        match (&mut al.learner, theta) {
+            (Learner::Diffusion { theta: t, .. }, Reference::Diffusion(p)) => {
+                *t = p.model.clone().train()
+            }
+            (Learner::Gmm { theta: t, .. }, Reference::Gmm(p)) => *t = p.model.clone().train(),
+            _ => {}
+        }
+        al
+    }
+
     /// Starts from θ = the reference.
     pub fn new(reference: Reference, data: SegmentWindows, config: AlignConfig) -> Self {
         let discount = if config.method.mean_windows() {

@@ -431,7 +431,7 @@ pub fn train_bc(
 }
 
 /// Evaluation result.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Evaluation {
     /// Episode returns.
     pub returns: Vec<f64>,
