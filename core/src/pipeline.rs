@@ -519,14 +519,7 @@ pub fn train_rounds(
     run.truncate_metrics(first * cfg.align.steps)?;
     let limit = stop_after.map_or(rounds, |n| (first + n).min(rounds));
     let reference_return = if cfg.eval.episodes > 0 {
-        let e = match &reference {
-            Reference::Diffusion(p) => {
-                crate::policy::bc::evaluate(p, env, cfg.eval.episodes, cfg.eval.seed)?
-            }
-            Reference::Gmm(p) => {
-                crate::policy::bc::evaluate(p, env, cfg.eval.episodes, cfg.eval.seed)?
-            }
-        };
+        let e = reference.evaluate(env, cfg.eval.episodes, cfg.eval.seed)?;
         Some(e.mean)
     } else {
         None

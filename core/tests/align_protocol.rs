@@ -2,32 +2,21 @@
 //! first step of any method sees A ≡ 0 (θ starts as the reference), training fits the votes,
 //! runs are deterministic, and every method runs.
 
+mod common;
+
 use uapa_core::align::data::SegmentWindows;
 use uapa_core::align::method::{AlignConfig, Method, PriorKind};
 use uapa_core::align::protocol::{run_protocol, Event};
 use uapa_core::align::train::{Aligner, Reference};
 use uapa_core::annotators::{label, LabelSpec, Noise};
-use uapa_core::datasets::{generate, Budget, DatasetKind, GenerateSpec, PolicySet};
-use uapa_core::envs::EnvKind;
+use uapa_core::datasets::DatasetKind;
 use uapa_core::policy::bc::{train_bc, BcConfig};
 use uapa_core::policy::gmm::train_gmm;
 use uapa_core::prefs::PreferenceSet;
 use uapa_core::TrajectoryStore;
 
 fn fixture() -> (TrajectoryStore, PreferenceSet) {
-    let p = PolicySet::load(
-        &std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../datasets/policies/hopper.json"),
-    )
-    .unwrap();
-    let spec = GenerateSpec {
-        env: EnvKind::Hopper,
-        kind: DatasetKind::MediumReplay,
-        budget: Budget::Steps(4000),
-        seed: 42,
-        batch: 8,
-    };
-    let g = generate(&spec, Some(&p), &mut |_| {}).unwrap();
+    let g_store = common::hopper(DatasetKind::MediumReplay, 4000, 42);
     let ls = LabelSpec {
         groups: 2,
         rounds: 2,
@@ -37,8 +26,8 @@ fn fixture() -> (TrajectoryStore, PreferenceSet) {
         noise: vec![Noise::None],
         seed: 1,
     };
-    let (set, _) = label(&g.store, &ls).unwrap();
-    (g.store, set)
+    let (set, _) = label(&g_store, &ls).unwrap();
+    (g_store, set)
 }
 
 fn quick() -> AlignConfig {

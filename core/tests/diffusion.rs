@@ -1,6 +1,8 @@
 //! Diffusion policy building blocks: q(x_t | x_0) statistics, a bimodal target that a
 //! diffusion model must reproduce (the reason diffusion policies are used), save → load.
 
+mod common;
+
 use burn::module::Module;
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -175,26 +177,14 @@ fn training_is_deterministic_and_save_load_keeps_outputs() {
 /// well above the random policy (return ≈ 18).
 #[test]
 fn bc_quick_preset_trains_and_evaluates() {
-    use uapa_core::datasets::{generate, Budget, DatasetKind, GenerateSpec, PolicySet};
+    use uapa_core::datasets::DatasetKind;
     use uapa_core::envs::EnvKind;
     use uapa_core::policy::bc::{evaluate, lr_at, train_bc, BcConfig};
-    let p = PolicySet::load(
-        &std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../datasets/policies/hopper.json"),
-    )
-    .unwrap();
-    let spec = GenerateSpec {
-        env: EnvKind::Hopper,
-        kind: DatasetKind::Medium,
-        budget: Budget::Steps(5000),
-        seed: 42,
-        batch: 8,
-    };
-    let g = generate(&spec, Some(&p), &mut |_| {}).unwrap();
+    let g_store = common::hopper(DatasetKind::Medium, 5000, 42);
     let cfg = BcConfig::new().with_steps(300).with_warmup(30);
     assert!((lr_at(&cfg, 29) - 1e-3).abs() < 1e-12 && lr_at(&cfg, 299) < 1e-5);
     let mut losses = Vec::new();
-    let pol = train_bc(&g.store, &cfg, |_, l| losses.push(l));
+    let pol = train_bc(&g_store, &cfg, |_, l| losses.push(l));
     assert!(losses.iter().all(|l| l.is_finite()));
     assert!(losses[280..].iter().sum::<f32>() < 0.5 * losses[..20].iter().sum::<f32>());
     let e = evaluate(&pol, EnvKind::Hopper, 3, 7).unwrap();

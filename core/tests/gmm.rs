@@ -1,6 +1,8 @@
 //! The Gaussian-mixture chunk policy (BET-* baselines): its log-likelihood against statrs,
 //! its gradient against finite differences, two modes recovered, and BC on Hopper.
 
+mod common;
+
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
@@ -156,26 +158,14 @@ fn two_components_recover_two_modes() {
 /// BC of the mixture policy on generated Hopper data beats the random policy (≈ 18).
 #[test]
 fn gmm_bc_trains_and_evaluates_on_hopper() {
-    use uapa_core::datasets::{generate, Budget, DatasetKind, GenerateSpec, PolicySet};
+    use uapa_core::datasets::DatasetKind;
     use uapa_core::envs::EnvKind;
     use uapa_core::policy::bc::{evaluate, BcConfig};
     use uapa_core::policy::gmm::train_gmm;
-    let p = PolicySet::load(
-        &std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../datasets/policies/hopper.json"),
-    )
-    .unwrap();
-    let spec = GenerateSpec {
-        env: EnvKind::Hopper,
-        kind: DatasetKind::Medium,
-        budget: Budget::Steps(5000),
-        seed: 42,
-        batch: 8,
-    };
-    let g = generate(&spec, Some(&p), &mut |_| {}).unwrap();
+    let g_store = common::hopper(DatasetKind::Medium, 5000, 42);
     let cfg = BcConfig::new().with_steps(300).with_warmup(30);
     let mut nll = Vec::new();
-    let pol = train_gmm(&g.store, &cfg, 5, |_, l| nll.push(l));
+    let pol = train_gmm(&g_store, &cfg, 5, |_, l| nll.push(l));
     assert!(nll.iter().all(|l| l.is_finite()));
     assert!(nll[290..].iter().sum::<f32>() < nll[..10].iter().sum::<f32>());
     let e = evaluate(&pol, EnvKind::Hopper, 3, 7).unwrap();

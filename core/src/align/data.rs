@@ -4,7 +4,7 @@
 //! segment's window count; padded windows are marked invalid and get weight 0.
 
 use crate::policy::bc::Normalizer;
-use crate::prefs::{IndexSpace, PreferenceSet};
+use crate::prefs::PreferenceSet;
 use crate::store::TrajectoryStore;
 
 /// Windows of every segment of a set, normalised.
@@ -42,10 +42,7 @@ pub struct SegmentWindows {
 /// Raw store rows of every segment (following the set's index space), or the first
 /// segment that does not fit in the store.
 pub fn segment_rows(set: &PreferenceSet, store: &TrajectoryStore) -> Result<Vec<Vec<usize>>, u32> {
-    let q = match set.index_space {
-        IndexSpace::D4rlQlearning => Some(store.qlearning_rows()),
-        IndexSpace::Raw => None,
-    };
+    let q = crate::diagnostics::posteriors::index_rows(set, store);
     set.segments
         .iter()
         .enumerate()

@@ -9,7 +9,7 @@ use super::method::{AlignConfig, PriorKind, PriorVariant};
 use super::train::{Aligner, NonFinite, Reference, Terms};
 use crate::envs::locomotion::EnvError;
 use crate::envs::EnvKind;
-use crate::policy::bc::{evaluate, Evaluation};
+use crate::policy::bc::Evaluation;
 use crate::prefs::PreferenceSet;
 use crate::prior::comparator::{fit_comparator, ComparatorConfig};
 use crate::prior::model::{
@@ -257,10 +257,9 @@ pub fn run_protocol_from(
             })
             .collect();
         let eval = match eval {
-            Some((env, episodes, seed)) if episodes > 0 => Some(match al.policy() {
-                Reference::Diffusion(p) => evaluate(&p, env, episodes, seed)?,
-                Reference::Gmm(p) => evaluate(&p, env, episodes, seed)?,
-            }),
+            Some((env, episodes, seed)) if episodes > 0 => {
+                Some(al.policy().evaluate(env, episodes, seed)?)
+            }
             _ => None,
         };
         let res = RoundResult {

@@ -31,6 +31,19 @@ pub enum Reference {
 }
 
 impl Reference {
+    /// Rolls the policy out in MuJoCo (see [`crate::policy::bc::evaluate`]).
+    pub fn evaluate(
+        &self,
+        env: crate::envs::EnvKind,
+        episodes: usize,
+        seed: u64,
+    ) -> Result<crate::policy::bc::Evaluation, crate::envs::locomotion::EnvError> {
+        match self {
+            Reference::Diffusion(p) => crate::policy::bc::evaluate(p, env, episodes, seed),
+            Reference::Gmm(p) => crate::policy::bc::evaluate(p, env, episodes, seed),
+        }
+    }
+
     /// The BC settings (windows) of the policy.
     pub fn bc_config(&self) -> &BcConfig {
         match self {

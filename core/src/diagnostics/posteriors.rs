@@ -95,12 +95,18 @@ pub struct TrajectoryPosterior {
     pub posterior: BetaPosterior,
 }
 
-/// Raw row of the first row of every segment, or the first segment that lies outside.
-pub fn segment_first_rows(set: &PreferenceSet, store: &TrajectoryStore) -> Result<Vec<usize>, u32> {
-    let q = match set.index_space {
+/// The raw store row of each row of the set's index space: `Some(rows)` for D4RL's
+/// qlearning space, `None` when the index space is the raw rows.
+pub fn index_rows(set: &PreferenceSet, store: &TrajectoryStore) -> Option<Vec<usize>> {
+    match set.index_space {
         IndexSpace::D4rlQlearning => Some(store.qlearning_rows()),
         IndexSpace::Raw => None,
-    };
+    }
+}
+
+/// Raw row of the first row of every segment, or the first segment that lies outside.
+pub fn segment_first_rows(set: &PreferenceSet, store: &TrajectoryStore) -> Result<Vec<usize>, u32> {
+    let q = index_rows(set, store);
     set.segments
         .iter()
         .enumerate()
@@ -123,10 +129,7 @@ pub fn segment_returns(
     let Some(r) = store.rewards.as_ref() else {
         return Ok(None);
     };
-    let q = match set.index_space {
-        IndexSpace::D4rlQlearning => Some(store.qlearning_rows()),
-        IndexSpace::Raw => None,
-    };
+    let q = index_rows(set, store);
     let mut out = Vec::with_capacity(set.segments.len());
     for (i, s) in set.segments.iter().enumerate() {
         let (a, b) = (s.start as usize, s.start as usize + s.len as usize);

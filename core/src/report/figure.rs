@@ -159,6 +159,21 @@ fn viridis(t: f64) -> RGBColor {
     )
 }
 
+fn legend<'a, DB, CT>(chart: &mut ChartContext<'a, DB, CT>, font: FontDesc<'_>) -> DrawResult<()>
+where
+    DB: DrawingBackend + 'a,
+    DB::ErrorType: 'static,
+    CT: CoordTranslate,
+{
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .label_font(font)
+        .draw()
+        .map_err(e)
+}
+
 fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, f: &Figure) -> DrawResult<()>
 where
     DB::ErrorType: 'static,
@@ -268,13 +283,7 @@ where
                         .map_err(e)?;
                 }
             }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.85))
-                .border_style(RGBColor(180, 180, 180))
-                .label_font(label)
-                .draw()
-                .map_err(e)?;
+            legend(&mut chart, label)?;
         }
         Plot::Bars { categories, series } => {
             let n = categories.len().max(1) as f64;
@@ -324,13 +333,7 @@ where
                     }))
                     .map_err(e)?;
             }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.85))
-                .border_style(RGBColor(180, 180, 180))
-                .label_font(label)
-                .draw()
-                .map_err(e)?;
+            legend(&mut chart, label)?;
         }
         Plot::Histogram { series, bins } => {
             let bins = (*bins).max(1);
@@ -375,13 +378,7 @@ where
                         Rectangle::new([(x, y - 5), (x + 14, y + 5)], col.mix(0.55).filled())
                     });
             }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.85))
-                .border_style(RGBColor(180, 180, 180))
-                .label_font(label)
-                .draw()
-                .map_err(e)?;
+            legend(&mut chart, label)?;
         }
         Plot::Scatter {
             groups,
@@ -446,13 +443,7 @@ where
                     }
                 }
             }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.85))
-                .border_style(RGBColor(180, 180, 180))
-                .label_font(label)
-                .draw()
-                .map_err(e)?;
+            legend(&mut chart, label)?;
         }
     }
     root.present().map_err(e)?;

@@ -68,3 +68,27 @@ pub fn synthetic_store(
         ..Default::default()
     }
 }
+
+/// A generated Hopper dataset (the committed behaviour policies, 8 environments in lockstep).
+pub fn hopper(
+    kind: uapa_core::datasets::DatasetKind,
+    steps: usize,
+    seed: u64,
+) -> uapa_core::TrajectoryStore {
+    use uapa_core::datasets::{generate, Budget, GenerateSpec, PolicySet};
+    use uapa_core::envs::EnvKind;
+    let spec = GenerateSpec {
+        env: EnvKind::Hopper,
+        kind,
+        budget: Budget::Steps(steps),
+        seed,
+        batch: 8,
+    };
+    generate(
+        &spec,
+        Some(&PolicySet::embedded(EnvKind::Hopper)),
+        &mut |_| {},
+    )
+    .unwrap()
+    .store
+}
