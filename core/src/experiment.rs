@@ -221,15 +221,26 @@ pub fn markdown_table(rows: &[CellResult]) -> String {
             .collect();
         (!xs.is_empty()).then(|| (mean_std(&xs), mean_std(&rs).0, xs.len()))
     };
-    let mut s = String::from("| method |");
+    let mut s = String::from("| method | BC reference return |");
     for n in &noises {
         s.push_str(&format!(" {n} |"));
     }
-    s.push_str("\n|---|");
+    s.push_str("\n|---|---|");
     s.push_str(&"---|".repeat(noises.len()));
     s.push('\n');
     for &m in &methods {
-        s.push_str(&format!("| {} |", m.name()));
+        let refs: Vec<f64> = rows
+            .iter()
+            .filter(|r| r.cell.method == m)
+            .filter_map(|r| r.result.reference_return)
+            .collect();
+        let reference = if refs.is_empty() {
+            "–".to_string()
+        } else {
+            let (a, b) = mean_std(&refs);
+            format!("{a:.0} ± {b:.0}")
+        };
+        s.push_str(&format!("| {} | {reference} |", m.name()));
         for n in &noises {
             let best = methods
                 .iter()
@@ -270,7 +281,8 @@ pub fn write_tables(dir: &Path, rows: &[CellResult]) -> Result<(), PipelineError
     write("results.csv", &mut |b| CsvWriter::new(b).finish(&mut df))?;
     let md = format!(
         "# Results\n\nFinal D4RL normalised score after the last round, mean ± std over seeds \
-         (mean return in parentheses, n = seeds).\n\n{}",
+         (mean return in parentheses, n = seeds); the BC reference's return before alignment \
+         (diffusion or Gaussian-mixture policy, as the method uses) for comparison.\n\n{}",
         markdown_table(rows)
     );
     let p = dir.join("results.md");

@@ -290,6 +290,12 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
             &|r| last(&r.returns),
             0,
         ),
+        table(
+            "reference",
+            "Return of the BC reference before alignment (the diffusion or Gaussian-mixture policy each method starts from), mean ± std over seeds",
+            &|r| r.reference_return.unwrap_or(f64::NAN),
+            0,
+        ),
     ];
     let mut inputs = vec![dir.join("experiment.toml")];
     inputs.extend(done.iter().map(|x| x.2.join("results.json")));

@@ -326,11 +326,14 @@ where
                     .legend(move |(x, y)| {
                         Rectangle::new([(x, y - 5), (x + 14, y + 5)], c.filled())
                     });
+                // Error bars only where there is a spread to show.
                 chart
-                    .draw_series(vals.iter().enumerate().map(|(i, &(m, s))| {
-                        let xc = x(i) + w * 0.45;
-                        ErrorBar::new_vertical(xc, m - s, m, m + s, BLACK.stroke_width(1), 8)
-                    }))
+                    .draw_series(vals.iter().enumerate().filter(|(_, v)| v.1 > 0.0).map(
+                        |(i, &(m, s))| {
+                            let xc = x(i) + w * 0.45;
+                            ErrorBar::new_vertical(xc, m - s, m, m + s, BLACK.stroke_width(1), 8)
+                        },
+                    ))
                     .map_err(e)?;
             }
             legend(&mut chart, label)?;
