@@ -153,3 +153,88 @@ fn every_method_and_prior_runs_one_round() {
         }
     }
 }
+
+/// A learning rate far too large makes the loss non-finite: the run stops with a named error
+/// (round, step, term) instead of writing NaN weights.
+#[test]
+fn divergence_is_a_named_error() {
+    let store = common::hopper(DatasetKind::MediumReplay, 1500, 3);
+    let ls = LabelSpec {
+        groups: 1,
+        rounds: 1,
+        voters: 1,
+        pairs: 40,
+        segment_len: 16,
+        noise: vec![Noise::None],
+        seed: 1,
+    };
+    let (set, _) = label(&store, &ls).unwrap();
+    let bc = BcConfig::new()
+        .with_steps(20)
+        .with_warmup(2)
+        .with_hidden(32)
+        .with_layers(1);
+    let pol = train_bc(&store, &bc, |_, _| {});
+    let data = SegmentWindows::build(&set, &store, &pol.obs_norm, &pol.act_norm, 8, 2, 4).unwrap();
+    let cfg = quick()
+        .with_method(Method::DiffCpl)
+        .with_lr(1e12)
+        .with_warmup(1)
+        .with_steps(60);
+    let err = run_protocol(Reference::Diffusion(pol), &set, data, &cfg, 1, None, |_| {})
+        .err()
+        .expect("lr 1e12 must diverge");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("diverged in round 0 at step") && msg.contains("lower `lr`"),
+        "{msg}"
+    );
+}
+
+/// The comparator prior (the public code's choice) turns consistent votes into pseudo-counts
+/// that rank the segments the way the votes do.
+#[test]
+fn comparator_prior_ranks_segments_like_the_votes() {
+    use uapa_core::align::method::PriorVariant;
+    use uapa_core::align::protocol::estimate_prior;
+    let (store, set) = fixture();
+    let bc = BcConfig::new()
+        .with_steps(10)
+        .with_warmup(1)
+        .with_hidden(16)
+        .with_layers(1);
+    let pol = train_bc(&store, &bc, |_, _| {});
+    let data = SegmentWindows::build(&set, &store, &pol.obs_norm, &pol.act_norm, 8, 2, 4).unwrap();
+    let cfg = quick()
+        .with_prior(PriorKind::Comparator)
+        .with_variant(PriorVariant::Once)
+        .with_prior_steps(400)
+        .with_prior_lr(3e-3);
+    let (priors, _, losses) = estimate_prior(&cfg, &set, &data, 0, None);
+    assert!(
+        losses.last().unwrap() < &losses[0],
+        "MSE {} -> {}",
+        losses[0],
+        losses.last().unwrap()
+    );
+    let (won, lost) = uapa_core::align::data::counts_in_rounds(&set, |_| true, 0.5);
+    // Segments the votes favour get higher prior means than those they disfavour.
+    let mean = |i: usize| priors[i].0 / (priors[i].0 + priors[i].1);
+    let (mut hi, mut lo) = (Vec::new(), Vec::new());
+    for i in 0..won.len() {
+        let share = won[i] / (won[i] + lost[i]).max(1.0);
+        if won[i] + lost[i] >= 3.0 && share >= 0.8 {
+            hi.push(mean(i));
+        } else if won[i] + lost[i] >= 3.0 && share <= 0.2 {
+            lo.push(mean(i));
+        }
+    }
+    let avg = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    assert!(!hi.is_empty() && !lo.is_empty());
+    assert!(
+        avg(&hi) > avg(&lo) + 0.1,
+        "favoured {} vs disfavoured {}",
+        avg(&hi),
+        avg(&lo)
+    );
+}
