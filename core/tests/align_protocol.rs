@@ -182,8 +182,7 @@ fn divergence_is_a_named_error() {
         .with_warmup(1)
         .with_steps(60);
     let err = run_protocol(Reference::Diffusion(pol), &set, data, &cfg, 1, None, |_| {})
-        .err()
-        .expect("lr 1e12 must diverge");
+        .expect_err("lr 1e12 must diverge");
     let msg = err.to_string();
     assert!(
         msg.contains("diverged in round 0 at step") && msg.contains("lower `lr`"),
