@@ -5,7 +5,7 @@ use std::path::Path;
 
 use anyhow::{anyhow, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use uapa_core::experiment::{run_experiment, ExperimentConfig};
+use uapa_core::experiment::{run_experiment_jobs, ExperimentConfig};
 use uapa_core::pipeline::{train_rounds, Progress, TrainConfig};
 
 use crate::cli::TrainArgs;
@@ -117,12 +117,15 @@ pub fn train_cmd(a: TrainArgs) -> Result<()> {
 }
 
 /// `uapa experiment`.
-pub fn experiment_cmd(config: &Path, out: &Path) -> Result<()> {
+pub fn experiment_cmd(config: &Path, out: &Path, jobs: Option<usize>) -> Result<()> {
     uapa_core::backend::Backend::from_env()?.device()?;
     let cfg: ExperimentConfig = read_toml(config, "experiment config")?;
     let bars = Bars::new();
     let t0 = std::time::Instant::now();
-    let rows = run_experiment(&cfg, out, &mut |p| bars.on(p))?;
+    let jobs = jobs
+        .unwrap_or_else(uapa_core::experiment::default_jobs)
+        .max(1);
+    let rows = run_experiment_jobs(&cfg, out, jobs, &mut |p| bars.on(p))?;
     bars.bar.finish_and_clear();
     let table = std::fs::read_to_string(out.join("results.md")).unwrap_or_default();
     crate::outln!("{table}");

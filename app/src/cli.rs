@@ -145,9 +145,11 @@ Examples:
     Train(TrainArgs),
     /// Run a grid of methods × noise settings × seeds and write the results table.
     #[command(after_help = "\
-The config is a train config plus top-level `methods`, `seeds` and `noise` lists. Cells
-run in order; a finished cell (its results.json exists) is never recomputed, so rerunning
-after an interruption finishes only what is missing.
+The config is a train config plus top-level `methods`, `seeds` and `noise` lists. Shared
+inputs (data, labels, BC references) are prepared first; then up to --jobs cells run at
+once. A finished cell (its results.json exists) is never recomputed and a half-finished one
+resumes after its last finished round, so rerunning after an interruption finishes only
+what is missing. The tables do not depend on --jobs.
 
 Writes <out>/cells/<method>-<noise>-s<seed>/ (run directories), <out>/shared/ (data, labels,
 BC references) and <out>/results.{parquet,csv,md}.
@@ -161,6 +163,9 @@ Examples:
         /// Experiment folder.
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
+        /// Cells at once [default: the machine's cores, at most one per GiB of free memory].
+        #[arg(long, value_name = "N")]
+        jobs: Option<usize>,
     },
     /// Write paper-ready figures (PNG/SVG) and tables (Markdown/LaTeX) with report.md and a
     /// self-contained index.html, for a run, an experiment or a preference set.

@@ -147,7 +147,7 @@ fn run(cli: Cli) -> Result<()> {
             out,
             dataset,
         } => align::report_cmd(&input, &formats, out.as_deref(), dataset.as_deref()),
-        Command::Experiment { config, out } => align::experiment_cmd(&config, &out),
+        Command::Experiment { config, out, jobs } => align::experiment_cmd(&config, &out, jobs),
         Command::Eval {
             run,
             env,

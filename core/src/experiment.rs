@@ -131,6 +131,109 @@ pub fn run_experiment(
     dir: &Path,
     progress: &mut dyn FnMut(Progress<'_>),
 ) -> Result<Vec<CellResult>, PipelineError> {
+    run_cells_in_order(cfg, dir, progress)
+}
+
+/// The number of cells to run at once by default: the machine's cores, and at most one per
+/// GiB of available memory (a quick or demo cell stays well under that).
+pub fn default_jobs() -> usize {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mem_gib = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("MemAvailable:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse::<u64>().ok())
+        })
+        .map_or(cores, |kb| (kb / (1 << 20)).max(1) as usize);
+    cores.min(mem_gib).max(1)
+}
+
+/// [`run_experiment`] with up to `jobs` cells at once (threads of this process; burn's CPU
+/// kernels here use one core per cell). Shared inputs (data, labels, BC references) are
+/// prepared first, one after another, so parallel cells only read them. Every cell is
+/// deterministic, so the tables do not depend on `jobs`. Progress of parallel cells is
+/// reported as lines prefixed by the cell's name.
+pub fn run_experiment_jobs(
+    cfg: &ExperimentConfig,
+    dir: &Path,
+    jobs: usize,
+    progress: &mut (dyn FnMut(Progress<'_>) + Send),
+) -> Result<Vec<CellResult>, PipelineError> {
+    if jobs <= 1 {
+        return run_cells_in_order(cfg, dir, progress);
+    }
+    std::fs::create_dir_all(dir).map_err(|e| crate::io::ReadError::io(dir, e))?;
+    let p = dir.join("experiment.toml");
+    let text = toml::to_string_pretty(cfg).map_err(|e| PipelineError::Config(e.to_string()))?;
+    crate::io::write_atomic(&p, text.as_bytes()).map_err(|e| crate::io::ReadError::io(&p, e))?;
+    let cells = cfg.cells()?;
+    let shared = dir.join("shared");
+    let todo: Vec<usize> = (0..cells.len())
+        .filter(|&i| read_result(&dir.join("cells").join(cells[i].name())).is_none())
+        .collect();
+    for (i, c) in cells.iter().enumerate().filter(|(i, _)| !todo.contains(i)) {
+        progress(Progress::Line(format!(
+            "cell {} ({}) already finished",
+            i + 1,
+            c.name()
+        )));
+    }
+    for &i in &todo {
+        crate::pipeline::prepare(&cells[i].config, &shared, progress)?;
+    }
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let slots: Vec<std::sync::Mutex<Option<Result<TrainResult, PipelineError>>>> = (0..todo.len())
+        .map(|_| std::sync::Mutex::new(None))
+        .collect();
+    let progress = std::sync::Mutex::new(progress);
+    std::thread::scope(|s| {
+        for _ in 0..jobs.min(todo.len()) {
+            s.spawn(|| loop {
+                let k = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                let Some(&i) = todo.get(k) else { break };
+                let cell = &cells[i];
+                let name = cell.name();
+                let say = |l: String| {
+                    if let Ok(mut p) = progress.lock() {
+                        (*p)(Progress::Line(l));
+                    }
+                };
+                say(format!("cell {} ({name}) started", i + 1));
+                let r = train(
+                    &cell.config,
+                    &dir.join("cells").join(&name),
+                    &shared,
+                    &mut |p| {
+                        if let Progress::Line(l) = p {
+                            say(format!("[{name}] {l}"));
+                        }
+                    },
+                );
+                say(format!(
+                    "cell {} ({name}) {}",
+                    i + 1,
+                    if r.is_ok() { "finished" } else { "failed" }
+                ));
+                *slots[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
+            });
+        }
+    });
+    for slot in slots {
+        if let Some(Err(e)) = slot.into_inner().unwrap_or_else(|e| e.into_inner()) {
+            return Err(e);
+        }
+    }
+    // Every cell is finished now: the in-order pass only reads results and writes tables.
+    let mut quiet = |_: Progress<'_>| {};
+    run_cells_in_order(cfg, dir, &mut quiet)
+}
+
+fn run_cells_in_order(
+    cfg: &ExperimentConfig,
+    dir: &Path,
+    progress: &mut dyn FnMut(Progress<'_>),
+) -> Result<Vec<CellResult>, PipelineError> {
     std::fs::create_dir_all(dir).map_err(|e| crate::io::ReadError::io(dir, e))?;
     let p = dir.join("experiment.toml");
     let text = toml::to_string_pretty(cfg).map_err(|e| PipelineError::Config(e.to_string()))?;

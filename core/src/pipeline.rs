@@ -426,6 +426,28 @@ pub fn reference(
     Ok(Reference::Diffusion(p))
 }
 
+/// Fills the cache in `work` with what [`train`] of `cfg` needs: the dataset, the labels and
+/// the BC reference of its seed and policy class. Cells run in parallel afterwards find them.
+pub fn prepare(
+    cfg: &TrainConfig,
+    work: &Path,
+    progress: &mut dyn FnMut(Progress<'_>),
+) -> Result<(), PipelineError> {
+    let (store, data_path) = dataset(cfg, work, progress)?;
+    preferences(cfg, &store, work)?;
+    let sha = sha256_file(&data_path).map_err(|e| crate::io::ReadError::io(&data_path, e))?;
+    reference(
+        cfg,
+        &store,
+        &sha,
+        cfg.align.method.gaussian(),
+        cfg.align.seed,
+        work,
+        progress,
+    )?;
+    Ok(())
+}
+
 /// Runs one alignment (`cfg.align.method`, `cfg.align.seed`) into `out`, with shared
 /// inputs cached in `work`.
 ///

@@ -851,3 +851,76 @@ fn train_resumes_after_the_last_finished_round_exactly() {
     };
     assert_eq!(losses(&full), losses(&part));
 }
+
+/// The same grid with 1 and with 2 jobs gives identical tables; a grid killed after its
+/// first finished cell and rerun computes only the missing cells and gives the same table.
+#[test]
+fn experiment_tables_do_not_depend_on_jobs_or_interruptions() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(repo().join("presets/quick.toml")).unwrap();
+    let cfg = dir.path().join("exp.toml");
+    std::fs::write(
+        &cfg,
+        format!("methods = [\"diff-uapa\", \"diff-cpl\"]\nseeds = [42, 43]\n{base}"),
+    )
+    .unwrap();
+    let grid = |out: &std::path::Path, jobs: &str| {
+        let o = run(&[
+            "experiment",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--jobs",
+            jobs,
+        ]);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        o
+    };
+    let one = dir.path().join("one");
+    let two = dir.path().join("two");
+    grid(&one, "1");
+    grid(&two, "2");
+    for f in ["results.csv", "results.md"] {
+        assert_eq!(
+            std::fs::read_to_string(one.join(f)).unwrap(),
+            std::fs::read_to_string(two.join(f)).unwrap(),
+            "{f} differs between 1 and 2 jobs"
+        );
+    }
+    // Interrupt: kill as soon as the first cell has finished.
+    let cut = dir.path().join("cut");
+    let mut child = uapa()
+        .args([
+            "experiment",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            cut.to_str().unwrap(),
+            "--jobs",
+            "1",
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let first = cut.join("cells/diff-uapa-reversal_0.2_0.5-s42/results.json");
+    let t0 = std::time::Instant::now();
+    while !first.exists() && t0.elapsed() < std::time::Duration::from_secs(120) {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(first.exists(), "the first cell never finished");
+    let o = grid(&cut, "2");
+    let done = text(&o.stderr).matches("already finished").count();
+    assert!(
+        (1..4).contains(&done),
+        "{done} cells were already finished:\n{}",
+        text(&o.stderr)
+    );
+    assert_eq!(
+        std::fs::read_to_string(one.join("results.csv")).unwrap(),
+        std::fs::read_to_string(cut.join("results.csv")).unwrap()
+    );
+}
