@@ -10,13 +10,14 @@ UAPA_FIXTURES ?= $(abspath ../shared/fixtures)
 export UAPA_FIXTURES
 UAPA := target/debug/uapa
 
-.PHONY: all setup build demo test lint fmt fuzz bench clean-deps help
+.PHONY: all setup build demo test test-slurm lint fmt fuzz bench clean-deps help
 
 all: test
 
 help:
 	@echo "make demo   - inspect and export the embedded default data (shared fixtures)"
 	@echo "make test   - build and run every test (cargo test --workspace)"
+	@echo "make test-slurm - only the experiment-on-a-real-Slurm test"
 	@echo "make lint   - cargo fmt --check and clippy -D warnings"
 	@echo "make fuzz   - run the pickle-reader fuzz target (FUZZ_SECONDS=60)"
 	@echo "make bench  - criterion benchmarks, summarised in reports/bench.md"
@@ -38,6 +39,10 @@ demo: build
 test: build
 	@./scripts/setup-gym-venv.sh
 	$(CARGO) test --workspace
+
+# Just the experiment-on-Slurm test (a real single-node slurmctld + slurmd in a temp folder).
+test-slurm: build
+	$(CARGO) test -p uapa-e2e --test cli -- --exact experiment_runs_on_a_real_single_node_slurm --nocapture
 
 lint: setup
 	$(CARGO) fmt --all -- --check

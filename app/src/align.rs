@@ -8,7 +8,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use uapa_core::experiment::{run_experiment_jobs, ExperimentConfig};
 use uapa_core::pipeline::{train_rounds, Progress, TrainConfig};
 
-use crate::cli::TrainArgs;
+use crate::cli::{ExperimentArgs, ExperimentCmd, TrainArgs};
 
 fn read_toml<T: serde::de::DeserializeOwned>(p: &Path, what: &str) -> Result<T> {
     let text =
@@ -63,7 +63,7 @@ pub fn train_cmd(a: TrainArgs) -> Result<()> {
         .with_context(|| format!("cannot read {}", a.config.display()))?;
     let mut table: toml::Table =
         toml::from_str(&text).map_err(|e| anyhow!("{}: not TOML: {e}", a.config.display()))?;
-    for k in ["methods", "seeds", "noise"] {
+    for k in ["methods", "seeds", "noise", "slurm"] {
         table.remove(k);
     }
     let mut cfg: TrainConfig = toml::Value::Table(table)
@@ -117,12 +117,93 @@ pub fn train_cmd(a: TrainArgs) -> Result<()> {
 }
 
 /// `uapa experiment`.
-pub fn experiment_cmd(config: &Path, out: &Path, jobs: Option<usize>) -> Result<()> {
+pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
+    use uapa_core::experiment::{collect, run_cell, status, CellState};
+    match a.action {
+        Some(ExperimentCmd::Status { dir }) => {
+            let st = status(&dir)?;
+            let (mut done, mut running, mut pending) = (0, 0, 0);
+            for (i, (c, s)) in st.iter().enumerate() {
+                let what = match s {
+                    CellState::Done => {
+                        done += 1;
+                        "done".to_string()
+                    }
+                    CellState::Running(k, n) => {
+                        running += 1;
+                        format!("started, {k} of {n} rounds finished")
+                    }
+                    CellState::Pending => {
+                        pending += 1;
+                        "pending".to_string()
+                    }
+                };
+                crate::outln!("{i:>4}  {:<40} {what}", c.name());
+            }
+            crate::outln!(
+                "{done} done, {running} started, {pending} pending of {}",
+                st.len()
+            );
+            return Ok(());
+        }
+        Some(ExperimentCmd::Collect { dir }) => {
+            let rows = collect(&dir)?;
+            crate::outln!(
+                "{}",
+                std::fs::read_to_string(dir.join("results.md")).unwrap_or_default()
+            );
+            crate::outln!(
+                "{} finished cells; results in {}",
+                rows.len(),
+                dir.join("results.{parquet,csv,md}").display()
+            );
+            return Ok(());
+        }
+        Some(ExperimentCmd::RunCell { dir, cell }) => {
+            uapa_core::backend::Backend::from_env()?.device()?;
+            let r = run_cell(&dir, cell, &mut |p| {
+                if let Progress::Line(l) = p {
+                    eprintln!("{l}");
+                }
+            })?;
+            crate::outln!(
+                "cell {cell}: {} seed {}: returns {:?}",
+                r.method,
+                r.seed,
+                r.returns
+            );
+            return Ok(());
+        }
+        None => {}
+    }
+    let (Some(config), Some(out)) = (a.config.as_deref(), a.out.as_deref()) else {
+        anyhow::bail!(
+            "give --config <toml> and --out <dir> (or a subcommand: status, collect, run-cell)"
+        );
+    };
     uapa_core::backend::Backend::from_env()?.device()?;
     let cfg: ExperimentConfig = read_toml(config, "experiment config")?;
     let bars = Bars::new();
+    if a.backend == "slurm" {
+        let (cells, todo) =
+            uapa_core::experiment::prepare_experiment(&cfg, out, &mut |p| bars.on(p))?;
+        bars.bar.finish_and_clear();
+        let exe = std::env::current_exe().context("locating the uapa binary for the job script")?;
+        let script = uapa_core::slurm::write_script(out, cells.len(), &exe, &cfg.slurm)?;
+        let id = uapa_core::slurm::submit(&script)?;
+        crate::outln!(
+            "submitted job array {id} ({} cells, {} to run; script {}); follow it with `uapa experiment status {}`, then `uapa experiment collect {}`",
+            cells.len(),
+            todo.len(),
+            script.display(),
+            out.display(),
+            out.display()
+        );
+        return Ok(());
+    }
     let t0 = std::time::Instant::now();
-    let jobs = jobs
+    let jobs = a
+        .jobs
         .unwrap_or_else(uapa_core::experiment::default_jobs)
         .max(1);
     let rows = run_experiment_jobs(&cfg, out, jobs, &mut |p| bars.on(p))?;

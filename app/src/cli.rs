@@ -154,19 +154,17 @@ what is missing. The tables do not depend on --jobs.
 Writes <out>/cells/<method>-<noise>-s<seed>/ (run directories), <out>/shared/ (data, labels,
 BC references) and <out>/results.{parquet,csv,md}.
 
+With --backend slurm the cells become one `sbatch --array` job (resources from [slurm] in
+the config: partition, time, cpus_per_task, mem, extra), logs in <out>/slurm/logs/;
+`uapa experiment status <out>` shows the grid's state and `uapa experiment collect <out>`
+builds the tables from what has finished.
+
 Examples:
-  uapa experiment --config presets/demo-experiment.toml --out runs/exp")]
-    Experiment {
-        /// Experiment config (TOML).
-        #[arg(long, value_name = "TOML")]
-        config: PathBuf,
-        /// Experiment folder.
-        #[arg(long, value_name = "DIR")]
-        out: PathBuf,
-        /// Cells at once [default: the machine's cores, at most one per GiB of free memory].
-        #[arg(long, value_name = "N")]
-        jobs: Option<usize>,
-    },
+  uapa experiment --config presets/compare-hopper.toml --out runs/exp --jobs 2
+  uapa experiment --config presets/paper.toml --out /scratch/exp --backend slurm
+  uapa experiment status /scratch/exp
+  uapa experiment collect /scratch/exp")]
+    Experiment(ExperimentArgs),
     /// Write paper-ready figures (PNG/SVG) and tables (Markdown/LaTeX) with report.md and a
     /// self-contained index.html, for a run, an experiment or a preference set.
     #[command(after_help = "\
@@ -209,6 +207,51 @@ Examples:
         /// Seed.
         #[arg(long, default_value_t = 42)]
         seed: u64,
+    },
+}
+
+/// Arguments of `uapa experiment`.
+#[derive(Debug, clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct ExperimentArgs {
+    /// Status, collect or run-cell of an existing experiment folder.
+    #[command(subcommand)]
+    pub action: Option<ExperimentCmd>,
+    /// Experiment config (TOML).
+    #[arg(long, value_name = "TOML")]
+    pub config: Option<PathBuf>,
+    /// Experiment folder.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Cells at once with the local backend [default: the machine's cores, at most one per
+    /// GiB of free memory].
+    #[arg(long, value_name = "N")]
+    pub jobs: Option<usize>,
+    /// Where cells run: local (this machine) or slurm (an sbatch job array).
+    #[arg(long, default_value = "local", value_parser = ["local", "slurm"])]
+    pub backend: String,
+}
+
+/// `uapa experiment <action>`.
+#[derive(Debug, Subcommand)]
+pub enum ExperimentCmd {
+    /// Show each cell's state (done, rounds finished, pending) from the run directories.
+    Status {
+        /// Experiment folder.
+        dir: PathBuf,
+    },
+    /// Build results.{parquet,csv,md} from the cells that have finished.
+    Collect {
+        /// Experiment folder.
+        dir: PathBuf,
+    },
+    /// Run one cell (what each Slurm array task runs).
+    RunCell {
+        /// Experiment folder.
+        dir: PathBuf,
+        /// Cell index, 0-based.
+        #[arg(long)]
+        cell: usize,
     },
 }
 

@@ -147,7 +147,7 @@ fn run(cli: Cli) -> Result<()> {
             out,
             dataset,
         } => align::report_cmd(&input, &formats, out.as_deref(), dataset.as_deref()),
-        Command::Experiment { config, out, jobs } => align::experiment_cmd(&config, &out, jobs),
+        Command::Experiment(a) => align::experiment_cmd(a),
         Command::Eval {
             run,
             env,

@@ -34,6 +34,9 @@ pub struct ExperimentConfig {
     /// the base config's labels only.
     #[serde(default)]
     pub noise: Vec<String>,
+    /// Resources of each cell under `--backend slurm`.
+    #[serde(default)]
+    pub slurm: crate::slurm::SlurmSettings,
     /// The base configuration of every cell.
     #[serde(flatten)]
     pub base: TrainConfig,
@@ -163,25 +166,8 @@ pub fn run_experiment_jobs(
     if jobs <= 1 {
         return run_cells_in_order(cfg, dir, progress);
     }
-    std::fs::create_dir_all(dir).map_err(|e| crate::io::ReadError::io(dir, e))?;
-    let p = dir.join("experiment.toml");
-    let text = toml::to_string_pretty(cfg).map_err(|e| PipelineError::Config(e.to_string()))?;
-    crate::io::write_atomic(&p, text.as_bytes()).map_err(|e| crate::io::ReadError::io(&p, e))?;
-    let cells = cfg.cells()?;
+    let (cells, todo) = prepare_experiment(cfg, dir, progress)?;
     let shared = dir.join("shared");
-    let todo: Vec<usize> = (0..cells.len())
-        .filter(|&i| read_result(&dir.join("cells").join(cells[i].name())).is_none())
-        .collect();
-    for (i, c) in cells.iter().enumerate().filter(|(i, _)| !todo.contains(i)) {
-        progress(Progress::Line(format!(
-            "cell {} ({}) already finished",
-            i + 1,
-            c.name()
-        )));
-    }
-    for &i in &todo {
-        crate::pipeline::prepare(&cells[i].config, &shared, progress)?;
-    }
     let next = std::sync::atomic::AtomicUsize::new(0);
     let slots: Vec<std::sync::Mutex<Option<Result<TrainResult, PipelineError>>>> = (0..todo.len())
         .map(|_| std::sync::Mutex::new(None))
@@ -227,6 +213,120 @@ pub fn run_experiment_jobs(
     // Every cell is finished now: the in-order pass only reads results and writes tables.
     let mut quiet = |_: Progress<'_>| {};
     run_cells_in_order(cfg, dir, &mut quiet)
+}
+
+/// Writes `experiment.toml` and prepares the shared inputs of every unfinished cell (one
+/// after another); returns the cells and the indices of the unfinished ones.
+pub fn prepare_experiment(
+    cfg: &ExperimentConfig,
+    dir: &Path,
+    progress: &mut dyn FnMut(Progress<'_>),
+) -> Result<(Vec<Cell>, Vec<usize>), PipelineError> {
+    std::fs::create_dir_all(dir).map_err(|e| crate::io::ReadError::io(dir, e))?;
+    let p = dir.join("experiment.toml");
+    let text = toml::to_string_pretty(cfg).map_err(|e| PipelineError::Config(e.to_string()))?;
+    crate::io::write_atomic(&p, text.as_bytes()).map_err(|e| crate::io::ReadError::io(&p, e))?;
+    let cells = cfg.cells()?;
+    let shared = dir.join("shared");
+    let todo: Vec<usize> = (0..cells.len())
+        .filter(|&i| read_result(&dir.join("cells").join(cells[i].name())).is_none())
+        .collect();
+    for (i, c) in cells.iter().enumerate().filter(|(i, _)| !todo.contains(i)) {
+        progress(Progress::Line(format!(
+            "cell {} ({}) already finished",
+            i + 1,
+            c.name()
+        )));
+    }
+    for &i in &todo {
+        crate::pipeline::prepare(&cells[i].config, &shared, progress)?;
+    }
+    Ok((cells, todo))
+}
+
+/// Reads the `experiment.toml` an experiment folder was run with.
+pub fn read_config(dir: &Path) -> Result<ExperimentConfig, PipelineError> {
+    let p = dir.join("experiment.toml");
+    let text = std::fs::read_to_string(&p).map_err(|e| crate::io::ReadError::io(&p, e))?;
+    toml::from_str(&text).map_err(|e| PipelineError::Config(format!("{}: {e}", p.display())))
+}
+
+/// Runs cell `index` (0-based, in [`ExperimentConfig::cells`] order) of the experiment in
+/// `dir` (what each Slurm array task does); a finished cell is returned as it is.
+pub fn run_cell(
+    dir: &Path,
+    index: usize,
+    progress: &mut dyn FnMut(Progress<'_>),
+) -> Result<TrainResult, PipelineError> {
+    let cfg = read_config(dir)?;
+    let cells = cfg.cells()?;
+    let cell = cells.get(index).ok_or_else(|| {
+        PipelineError::Config(format!(
+            "cell {index} does not exist: the experiment has {} cells (0…{})",
+            cells.len(),
+            cells.len().saturating_sub(1)
+        ))
+    })?;
+    let cdir = dir.join("cells").join(cell.name());
+    if let Some(r) = read_result(&cdir) {
+        return Ok(r);
+    }
+    train(&cell.config, &cdir, &dir.join("shared"), progress)
+}
+
+/// The state of one cell.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CellState {
+    /// Finished (its `results.json` exists).
+    Done,
+    /// Started: this many rounds of that many finished.
+    Running(usize, usize),
+    /// Not started.
+    Pending,
+}
+
+/// The state of every cell, read from the run directories only.
+pub fn status(dir: &Path) -> Result<Vec<(Cell, CellState)>, PipelineError> {
+    let cfg = read_config(dir)?;
+    Ok(cfg
+        .cells()?
+        .into_iter()
+        .map(|c| {
+            let d = dir.join("cells").join(c.name());
+            let st = if read_result(&d).is_some() {
+                CellState::Done
+            } else if d.join("config.toml").exists() {
+                let done = (0..)
+                    .take_while(|r| d.join(format!("rounds/r{r}/result.json")).exists())
+                    .count();
+                CellState::Running(done, c.config.rounds)
+            } else {
+                CellState::Pending
+            };
+            (c, st)
+        })
+        .collect())
+}
+
+/// Builds the tables from whatever cells have finished (cells in config order, so the
+/// result does not depend on where or in which order they ran); returns those cells.
+pub fn collect(dir: &Path) -> Result<Vec<CellResult>, PipelineError> {
+    let rows: Vec<CellResult> = status(dir)?
+        .into_iter()
+        .filter(|(_, s)| *s == CellState::Done)
+        .filter_map(|(cell, _)| {
+            let result = read_result(&dir.join("cells").join(cell.name()))?;
+            Some(CellResult { cell, result })
+        })
+        .collect();
+    if rows.is_empty() {
+        return Err(PipelineError::Config(format!(
+            "{}: no finished cells yet",
+            dir.display()
+        )));
+    }
+    write_tables(dir, &rows)?;
+    Ok(rows)
 }
 
 fn run_cells_in_order(

@@ -26,6 +26,7 @@ pub mod prior;
 pub mod report;
 pub mod run;
 pub mod sim;
+pub mod slurm;
 pub mod store;
 
 pub use io::{ReadError, ReadResult};

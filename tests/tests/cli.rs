@@ -924,3 +924,107 @@ fn experiment_tables_do_not_depend_on_jobs_or_interruptions() {
         std::fs::read_to_string(cut.join("results.csv")).unwrap()
     );
 }
+
+/// Stops the test's Slurm daemons however the test ends.
+struct SlurmGuard(PathBuf);
+
+impl Drop for SlurmGuard {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new(repo().join("scripts/slurm-local.sh"))
+            .args(["stop", self.0.to_str().unwrap()])
+            .status();
+    }
+}
+
+/// `--backend slurm` on a real single-node Slurm (Debian's slurm-wlm, started by the test in
+/// a temporary folder) gives the same table as a local run.
+#[test]
+fn experiment_runs_on_a_real_single_node_slurm() {
+    if std::process::Command::new("slurmctld")
+        .arg("-V")
+        .output()
+        .is_err()
+    {
+        println!("SKIP: slurmctld not found (make setup installs slurm-wlm)");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let sl = dir.path().join("slurm");
+    let start = std::process::Command::new(repo().join("scripts/slurm-local.sh"))
+        .args(["start", sl.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let _guard = SlurmGuard(sl.clone());
+    assert!(start.status.success(), "{}", text(&start.stderr));
+    let conf = text(&start.stdout)
+        .trim()
+        .strip_prefix("export SLURM_CONF=")
+        .expect("slurm-local prints SLURM_CONF")
+        .to_string();
+    let base = std::fs::read_to_string(repo().join("presets/quick.toml")).unwrap();
+    let cfg = dir.path().join("exp.toml");
+    std::fs::write(
+        &cfg,
+        format!("methods = [\"diff-uapa\", \"diff-cpl\"]\nseeds = [42, 43]\n{base}"),
+    )
+    .unwrap();
+    let local = dir.path().join("local");
+    let o = run(&[
+        "experiment",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        local.to_str().unwrap(),
+        "--jobs",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let out = dir.path().join("onslurm");
+    let o = uapa()
+        .env("SLURM_CONF", &conf)
+        .args([
+            "experiment",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--backend",
+            "slurm",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("submitted job array"),
+        "{}",
+        text(&o.stdout)
+    );
+    let t0 = std::time::Instant::now();
+    loop {
+        let s = uapa()
+            .args(["experiment", "status", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let st = text(&s.stdout);
+        if st.contains("4 done, 0 started, 0 pending") {
+            break;
+        }
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(300),
+            "grid not done after 300 s:\n{st}\nlogs: {:?}",
+            std::fs::read_dir(out.join("slurm/logs")).map(|d| d.count())
+        );
+        std::thread::sleep(std::time::Duration::from_millis(500));
+    }
+    let o = run(&["experiment", "collect", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert_eq!(
+        std::fs::read_to_string(local.join("results.csv")).unwrap(),
+        std::fs::read_to_string(out.join("results.csv")).unwrap()
+    );
+    let script = std::fs::read_to_string(out.join("slurm/array.sbatch")).unwrap();
+    assert!(
+        script.contains("#SBATCH --array=0-3") && script.contains("run-cell"),
+        "{script}"
+    );
+}
