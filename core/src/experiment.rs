@@ -168,6 +168,11 @@ pub fn run_experiment_jobs(
     }
     let (cells, todo) = prepare_experiment(cfg, dir, progress)?;
     let shared = dir.join("shared");
+    progress(Progress::Phase {
+        name: "grid",
+        of: todo.len(),
+    });
+    let finished = std::sync::atomic::AtomicUsize::new(0);
     let next = std::sync::atomic::AtomicUsize::new(0);
     let slots: Vec<std::sync::Mutex<Option<Result<TrainResult, PipelineError>>>> = (0..todo.len())
         .map(|_| std::sync::Mutex::new(None))
@@ -202,6 +207,13 @@ pub fn run_experiment_jobs(
                     if r.is_ok() { "finished" } else { "failed" }
                 ));
                 *slots[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
+                let n = finished.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+                if let Ok(mut p) = progress.lock() {
+                    (*p)(Progress::Tick {
+                        done: n,
+                        msg: format!("cells of {} finished", todo.len()),
+                    });
+                }
             });
         }
     });
