@@ -222,9 +222,17 @@ pub fn run_experiment_jobs(
             return Err(e);
         }
     }
-    // Every cell is finished now: the in-order pass only reads results and writes tables.
-    let mut quiet = |_: Progress<'_>| {};
-    run_cells_in_order(cfg, dir, &mut quiet)
+    // Every cell is finished now: the tables come from the results, in config order.
+    collect(dir)
+}
+
+/// Creates `dir` and writes the resolved config as `dir/experiment.toml`, atomically.
+fn write_config(cfg: &ExperimentConfig, dir: &Path) -> Result<(), PipelineError> {
+    std::fs::create_dir_all(dir).map_err(|e| crate::io::ReadError::io(dir, e))?;
+    let p = dir.join("experiment.toml");
+    let text = toml::to_string_pretty(cfg).map_err(|e| PipelineError::Config(e.to_string()))?;
+    crate::io::write_atomic(&p, text.as_bytes()).map_err(|e| crate::io::ReadError::io(&p, e))?;
+    Ok(())
 }
 
 /// Writes `experiment.toml` and prepares the shared inputs of every unfinished cell (one
@@ -234,10 +242,7 @@ pub fn prepare_experiment(
     dir: &Path,
     progress: &mut dyn FnMut(Progress<'_>),
 ) -> Result<(Vec<Cell>, Vec<usize>), PipelineError> {
-    std::fs::create_dir_all(dir).map_err(|e| crate::io::ReadError::io(dir, e))?;
-    let p = dir.join("experiment.toml");
-    let text = toml::to_string_pretty(cfg).map_err(|e| PipelineError::Config(e.to_string()))?;
-    crate::io::write_atomic(&p, text.as_bytes()).map_err(|e| crate::io::ReadError::io(&p, e))?;
+    write_config(cfg, dir)?;
     let cells = cfg.cells()?;
     let shared = dir.join("shared");
     let todo: Vec<usize> = (0..cells.len())
@@ -346,10 +351,7 @@ fn run_cells_in_order(
     dir: &Path,
     progress: &mut dyn FnMut(Progress<'_>),
 ) -> Result<Vec<CellResult>, PipelineError> {
-    std::fs::create_dir_all(dir).map_err(|e| crate::io::ReadError::io(dir, e))?;
-    let p = dir.join("experiment.toml");
-    let text = toml::to_string_pretty(cfg).map_err(|e| PipelineError::Config(e.to_string()))?;
-    crate::io::write_atomic(&p, text.as_bytes()).map_err(|e| crate::io::ReadError::io(&p, e))?;
+    write_config(cfg, dir)?;
     let cells = cfg.cells()?;
     let shared = dir.join("shared");
     let mut out = Vec::with_capacity(cells.len());

@@ -78,18 +78,7 @@ fn train_bimodal_with(cfg: &EpsNetConfig, seed: u64, steps: usize) -> (EpsNet, V
     let b = 256;
     let mut losses = Vec::new();
     for _ in 0..steps {
-        // Two modes at ±0.6, equally likely (alternating items), with a little spread.
-        let x: Vec<f32> = (0..b)
-            .map(|i| {
-                let z: f32 =
-                    rand_distr::Distribution::sample(&rand_distr::StandardNormal, &mut rng);
-                if i % 2 == 0 {
-                    0.6 + 0.03 * z
-                } else {
-                    -0.6 + 0.03 * z
-                }
-            })
-            .collect();
+        let x = common::bimodal(&mut rng, b);
         let x0 = Tensor::from_data(TensorData::new(x, [b, 1, 1]), &device);
         let cond = Tensor::zeros([b, 1, 1], &device);
         let loss = ddpm_loss(&model, &s, x0, cond, &mut rng);

@@ -121,17 +121,7 @@ fn two_components_recover_two_modes() {
     let mut rng = ChaCha8Rng::seed_from_u64(4);
     let b = 256;
     for _ in 0..600 {
-        let x: Vec<f32> = (0..b)
-            .map(|i| {
-                let z: f32 =
-                    rand_distr::Distribution::sample(&rand_distr::StandardNormal, &mut rng);
-                if i % 2 == 0 {
-                    0.6 + 0.03 * z
-                } else {
-                    -0.6 + 0.03 * z
-                }
-            })
-            .collect();
+        let x = common::bimodal(&mut rng, b);
         let a = Tensor::from_data(TensorData::new(x, [b, 1, 1]), &d);
         let c = Tensor::zeros([b, 1, 1], &d);
         let nll = net.log_prob(c, a).mean().neg();

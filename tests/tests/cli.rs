@@ -588,6 +588,18 @@ fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
+/// Writes `<dir>/exp.toml`: the quick preset as a 2 methods × 2 seeds grid.
+fn quick_grid(dir: &std::path::Path) -> PathBuf {
+    let base = std::fs::read_to_string(repo().join("presets/quick.toml")).unwrap();
+    let cfg = dir.join("exp.toml");
+    std::fs::write(
+        &cfg,
+        format!("methods = [\"diff-uapa\", \"diff-cpl\"]\nseeds = [42, 43]\n{base}"),
+    )
+    .unwrap();
+    cfg
+}
+
 /// `uapa train` on the quick preset: data generated, labelled, BC reference, Beta prior,
 /// two rounds of Diff-UAPA evaluated in MuJoCo, all written as a run directory.
 #[test]
@@ -648,13 +660,7 @@ fn train_quick_preset_writes_an_alignment_run() {
 #[test]
 fn experiment_runs_a_grid_and_skips_finished_cells() {
     let dir = tempfile::tempdir().unwrap();
-    let base = std::fs::read_to_string(repo().join("presets/quick.toml")).unwrap();
-    let cfg = dir.path().join("exp.toml");
-    std::fs::write(
-        &cfg,
-        format!("methods = [\"diff-uapa\", \"diff-cpl\"]\nseeds = [42, 43]\n{base}"),
-    )
-    .unwrap();
+    let cfg = quick_grid(dir.path());
     let out = dir.path().join("exp");
     let args = [
         "experiment",
@@ -857,13 +863,7 @@ fn train_resumes_after_the_last_finished_round_exactly() {
 #[test]
 fn experiment_tables_do_not_depend_on_jobs_or_interruptions() {
     let dir = tempfile::tempdir().unwrap();
-    let base = std::fs::read_to_string(repo().join("presets/quick.toml")).unwrap();
-    let cfg = dir.path().join("exp.toml");
-    std::fs::write(
-        &cfg,
-        format!("methods = [\"diff-uapa\", \"diff-cpl\"]\nseeds = [42, 43]\n{base}"),
-    )
-    .unwrap();
+    let cfg = quick_grid(dir.path());
     let grid = |out: &std::path::Path, jobs: &str| {
         let o = run(&[
             "experiment",
@@ -961,13 +961,7 @@ fn experiment_runs_on_a_real_single_node_slurm() {
         .strip_prefix("export SLURM_CONF=")
         .expect("slurm-local prints SLURM_CONF")
         .to_string();
-    let base = std::fs::read_to_string(repo().join("presets/quick.toml")).unwrap();
-    let cfg = dir.path().join("exp.toml");
-    std::fs::write(
-        &cfg,
-        format!("methods = [\"diff-uapa\", \"diff-cpl\"]\nseeds = [42, 43]\n{base}"),
-    )
-    .unwrap();
+    let cfg = quick_grid(dir.path());
     let local = dir.path().join("local");
     let o = run(&[
         "experiment",

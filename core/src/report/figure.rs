@@ -159,6 +159,34 @@ fn viridis(t: f64) -> RGBColor {
     )
 }
 
+type Xy =
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>;
+
+/// Axes with the figure's labels, light grid lines and the given tick formatters.
+fn mesh<DB>(
+    chart: &mut ChartContext<'_, DB, Xy>,
+    f: &Figure,
+    font: &FontDesc<'_>,
+    x_ticks: &dyn Fn(&f64) -> String,
+    y_ticks: &dyn Fn(&f64) -> String,
+) -> DrawResult<()>
+where
+    DB: DrawingBackend,
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_mesh()
+        .x_desc(&f.x_label)
+        .y_desc(&f.y_label)
+        .label_style(font.clone())
+        .axis_desc_style(font.clone())
+        .light_line_style(RGBColor(235, 235, 235))
+        .x_label_formatter(x_ticks)
+        .y_label_formatter(y_ticks)
+        .draw()
+        .map_err(e)
+}
+
 fn legend<'a, DB, CT>(chart: &mut ChartContext<'a, DB, CT>, font: FontDesc<'_>) -> DrawResult<()>
 where
     DB: DrawingBackend + 'a,
@@ -211,17 +239,13 @@ where
                 .all(|s| s.points.iter().all(|p| (p.0 - p.0.round()).abs() < 1e-9))
                 && x1 - x0 <= 30.0;
             let mut chart = builder.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?;
-            chart
-                .configure_mesh()
-                .x_desc(&f.x_label)
-                .y_desc(&f.y_label)
-                .label_style(label.clone())
-                .axis_desc_style(label.clone())
-                .light_line_style(RGBColor(235, 235, 235))
-                .x_label_formatter(if int_x { &int_tick } else { &tick })
-                .y_label_formatter(&tick)
-                .draw()
-                .map_err(e)?;
+            mesh(
+                &mut chart,
+                f,
+                &label,
+                if int_x { &int_tick } else { &tick },
+                &tick,
+            )?;
             for (i, &v) in vlines.iter().enumerate() {
                 let s = chart
                     .draw_series(DashedLineSeries::new(
@@ -357,17 +381,7 @@ where
             let mut chart = builder
                 .build_cartesian_2d(x0..x1, 0.0..ymax.max(1.0))
                 .map_err(e)?;
-            chart
-                .configure_mesh()
-                .x_desc(&f.x_label)
-                .y_desc(&f.y_label)
-                .label_style(label.clone())
-                .axis_desc_style(label.clone())
-                .light_line_style(RGBColor(235, 235, 235))
-                .x_label_formatter(&tick)
-                .y_label_formatter(&int_tick)
-                .draw()
-                .map_err(e)?;
+            mesh(&mut chart, f, &label, &tick, &int_tick)?;
             for (j, ((name, _), c)) in series.iter().zip(&counts).enumerate() {
                 let col = PALETTE[j % PALETTE.len()];
                 chart
@@ -397,17 +411,7 @@ where
                 false,
             );
             let mut chart = builder.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?;
-            chart
-                .configure_mesh()
-                .x_desc(&f.x_label)
-                .y_desc(&f.y_label)
-                .label_style(label.clone())
-                .axis_desc_style(label.clone())
-                .light_line_style(RGBColor(235, 235, 235))
-                .x_label_formatter(&tick)
-                .y_label_formatter(&tick)
-                .draw()
-                .map_err(e)?;
+            mesh(&mut chart, f, &label, &tick, &tick)?;
             match values {
                 Some(v) if !groups.is_empty() => {
                     let (lo, hi) = range(v.iter().copied(), false);

@@ -92,3 +92,18 @@ pub fn hopper(
     .unwrap()
     .store
 }
+
+/// `n` draws of the 1-D bimodal target the generative tests learn: modes at ±0.6, equally
+/// likely (alternating items), spread 0.03.
+pub fn bimodal(rng: &mut rand_chacha::ChaCha8Rng, n: usize) -> Vec<f32> {
+    (0..n)
+        .map(|i| {
+            let z: f32 = rand_distr::Distribution::sample(&rand_distr::StandardNormal, rng);
+            if i % 2 == 0 {
+                0.6 + 0.03 * z
+            } else {
+                -0.6 + 0.03 * z
+            }
+        })
+        .collect()
+}
