@@ -195,6 +195,16 @@ pub enum PrefError {
     /// Two groups with the same name.
     #[error("group `{0}` already exists in this preference set; give the imported labels another group name")]
     DuplicateGroup(String),
+    /// Undoing a vote that is not there.
+    #[error("pair {pair} has no such vote of group {group} in round {round} to take back")]
+    NoVote {
+        /// Pair id.
+        pair: u32,
+        /// Group id.
+        group: u16,
+        /// Round.
+        round: u16,
+    },
     /// Sets with different index spaces cannot be merged.
     #[error("cannot merge a {other} preference set into a {this} one: their segment starts count different rows")]
     IndexSpace {
@@ -312,6 +322,83 @@ impl PreferenceSet {
             Vote::Tie => v.tie += n,
         }
         Ok(pair)
+    }
+
+    /// Takes back `n` votes of `group` in `round` on pair `pair` (as stored: `First` means
+    /// the pair's first segment). A tally that reaches zero is removed. Undoing a vote the
+    /// set does not hold is an error and changes nothing.
+    pub fn remove_vote(
+        &mut self,
+        pair: u32,
+        group: u16,
+        round: u16,
+        vote: Vote,
+        n: u32,
+    ) -> Result<(), PrefError> {
+        let Some(&slot) = self.vote_index.get(&(pair, group, round)) else {
+            return Err(PrefError::NoVote { pair, group, round });
+        };
+        let v = &mut self.votes[slot];
+        let c = match vote {
+            Vote::First => &mut v.first,
+            Vote::Second => &mut v.second,
+            Vote::Tie => &mut v.tie,
+        };
+        if *c < n {
+            return Err(PrefError::NoVote { pair, group, round });
+        }
+        *c -= n;
+        if v.first + v.second + v.tie == 0 {
+            self.votes.remove(slot);
+            self.reindex();
+        }
+        Ok(())
+    }
+
+    /// The tally of `group` in `round` on `pair`, if any.
+    pub fn votes_of(&self, pair: u32, group: u16, round: u16) -> Option<&Votes> {
+        self.vote_index
+            .get(&(pair, group, round))
+            .map(|&i| &self.votes[i])
+    }
+
+    /// A set holding only the pairs `pairs` (with their segments and votes, renumbered in
+    /// the given order), all groups and the metadata. Used to report on a selection.
+    pub fn subset(&self, pairs: &[u32]) -> PreferenceSet {
+        let mut out = PreferenceSet::new(self.env.clone(), self.index_space);
+        out.groups = self.groups.clone();
+        out.metadata = self.metadata.clone();
+        let mut by_pair: HashMap<u32, Vec<&Votes>> = HashMap::new();
+        for v in &self.votes {
+            by_pair.entry(v.pair).or_default().push(v);
+        }
+        for &p in pairs {
+            let Some(pair) = self.pairs.get(p as usize) else {
+                continue;
+            };
+            let (sa, sb) = (
+                self.segments[pair.a as usize],
+                self.segments[pair.b as usize],
+            );
+            // Segments and pairs through the same index as `add_vote`, votes copied whole.
+            let a = out
+                .segment_id(sa)
+                .expect("fewer segments than the source set");
+            let b = out
+                .segment_id(sb)
+                .expect("fewer segments than the source set");
+            if out.pair_index.contains_key(&(a, b)) {
+                continue;
+            }
+            let np = out.pairs.len() as u32;
+            out.pairs.push(Pair { a, b });
+            out.pair_index.insert((a, b), np);
+            for v in by_pair.get(&p).into_iter().flatten() {
+                out.votes.push(Votes { pair: np, ..**v });
+            }
+        }
+        out.reindex();
+        out
     }
 
     /// The two segments of pair `p`.

@@ -7,9 +7,9 @@ use super::table::{Cell, Table};
 use super::{Report, ReportError};
 use crate::diagnostics::beta::BetaPosterior;
 use crate::experiment::{mean_std, read_result, ExperimentConfig};
+use crate::follow::{read_metrics, read_round};
 use crate::pipeline::{TrainConfig, TrainResult};
 use crate::prefs::PreferenceSet;
-use crate::run::Metric;
 
 /// What a path holds.
 #[derive(Debug, Clone, PartialEq)]
@@ -49,14 +49,6 @@ pub fn build(input: &Input, dataset: Option<&Path>) -> Result<Report, ReportErro
 
 fn read_text(p: &Path) -> Result<String, ReportError> {
     std::fs::read_to_string(p).map_err(|e| crate::io::ReadError::io(p, e).into())
-}
-
-fn metrics(dir: &Path) -> Vec<Metric> {
-    std::fs::read_to_string(dir.join("metrics.jsonl"))
-        .unwrap_or_default()
-        .lines()
-        .filter_map(|l| serde_json::from_str(l).ok())
-        .collect()
 }
 
 /// Mean and std per index over several equally long vectors.
@@ -233,7 +225,7 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
                     let runs: Vec<Vec<(f64, f64)>> = of(m, n0)
                         .iter()
                         .map(|x| {
-                            metrics(&x.2)
+                            read_metrics(&x.2)
                                 .iter()
                                 .map(|k| (k.step as f64, k.loss))
                                 .collect()
@@ -327,45 +319,6 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
     })
 }
 
-struct RoundFiles {
-    /// (alpha, beta, advantage) per segment.
-    segments: Vec<(f64, f64, f64)>,
-    /// (first, second, y, margin, contradicts).
-    pairs: Vec<(usize, usize, f64, f64, bool)>,
-}
-
-fn read_round(dir: &Path) -> Option<RoundFiles> {
-    let seg = std::fs::read_to_string(dir.join("segments.csv")).ok()?;
-    let segments = seg
-        .lines()
-        .skip(1)
-        .filter_map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            Some((
-                f.get(3)?.parse().ok()?,
-                f.get(4)?.parse().ok()?,
-                f.get(5)?.parse().ok()?,
-            ))
-        })
-        .collect();
-    let pr = std::fs::read_to_string(dir.join("pairs.csv")).ok()?;
-    let pairs = pr
-        .lines()
-        .skip(1)
-        .filter_map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            Some((
-                f.get(1)?.parse().ok()?,
-                f.get(2)?.parse().ok()?,
-                f.get(3)?.parse().ok()?,
-                f.get(4)?.parse().ok()?,
-                f.get(5)? == &"true",
-            ))
-        })
-        .collect();
-    Some(RoundFiles { segments, pairs })
-}
-
 /// Binned reliability: (mean predicted, observed frequency) per non-empty bin of 10, and the
 /// expected calibration error Σ (n_b / N)·|pred_b − obs_b|.
 pub fn reliability(pred_obs: &[(f64, f64)]) -> (Vec<(f64, f64)>, f64) {
@@ -449,7 +402,7 @@ pub fn run(dir: &Path) -> Result<Report, ReportError> {
         .map_err(|e| ReportError::Input(format!("{}: {e}", dir.join("config.toml").display())))?;
     let res: TrainResult = serde_json::from_str(&read_text(&dir.join("results.json"))?)
         .map_err(|e| ReportError::Input(format!("{}: {e}", dir.join("results.json").display())))?;
-    let ms = metrics(dir);
+    let ms = read_metrics(dir);
     let steps = cfg.align.steps;
     let nr = res.returns.len().max(res.contradicting.len());
     let mut figures = Vec::new();
@@ -511,9 +464,7 @@ pub fn run(dir: &Path) -> Result<Report, ReportError> {
             diagonal: false,
         },
     });
-    let last = (0..nr)
-        .rev()
-        .find_map(|r| read_round(&dir.join(format!("rounds/r{r}"))));
+    let last = (0..nr).rev().find_map(|r| read_round(dir, r));
     // Segment returns from the dataset and labels named in config.toml, when readable.
     let seg_returns = run_info.as_ref().and_then(|ri| {
         let ds = ri.get("dataset")?.as_str()?;
@@ -532,7 +483,7 @@ pub fn run(dir: &Path) -> Result<Report, ReportError> {
         crate::diagnostics::posteriors::segment_returns(&set, &store).ok()?
     });
     if let Some(rf) = &last {
-        let ab: Vec<(f64, f64)> = rf.segments.iter().map(|s| (s.0, s.1)).collect();
+        let ab: Vec<(f64, f64)> = rf.segments.iter().map(|s| (s.alpha, s.beta)).collect();
         if ab.iter().any(|x| x.0.is_finite()) {
             figures.push(beta_pdfs(
                 "beta_pdfs",
@@ -556,8 +507,13 @@ pub fn run(dir: &Path) -> Result<Report, ReportError> {
                 },
             });
         }
-        let all: Vec<f64> = rf.pairs.iter().map(|p| p.3).collect();
-        let bad: Vec<f64> = rf.pairs.iter().filter(|p| p.4).map(|p| p.3).collect();
+        let all: Vec<f64> = rf.pairs.iter().map(|p| p.margin).collect();
+        let bad: Vec<f64> = rf
+            .pairs
+            .iter()
+            .filter(|p| p.contradicts)
+            .map(|p| p.margin)
+            .collect();
         figures.push(Figure {
             name: "regret_margins".into(),
             title: "Regret margins A(first) − A(second) after the last round".into(),
@@ -575,8 +531,8 @@ pub fn run(dir: &Path) -> Result<Report, ReportError> {
             let pts: Vec<(f64, f64)> = rf
                 .pairs
                 .iter()
-                .filter(|p| p.0 < sr.len() && p.1 < sr.len())
-                .map(|p| (sr[p.0] - sr[p.1], p.3))
+                .filter(|p| (p.first as usize) < sr.len() && (p.second as usize) < sr.len())
+                .map(|p| (sr[p.first as usize] - sr[p.second as usize], p.margin))
                 .collect();
             figures.push(Figure {
                 name: "margin_vs_return_gap".into(),
@@ -594,7 +550,7 @@ pub fn run(dir: &Path) -> Result<Report, ReportError> {
         let implicit: Vec<(f64, f64)> = rf
             .pairs
             .iter()
-            .map(|p| (1.0 / (1.0 + (-p.3).exp()), p.2))
+            .map(|p| (1.0 / (1.0 + (-p.margin).exp()), p.y))
             .collect();
         let (ip, ie) = reliability(&implicit);
         let mut series = vec![Series {
@@ -607,9 +563,10 @@ pub fn run(dir: &Path) -> Result<Report, ReportError> {
                 .pairs
                 .iter()
                 .filter_map(|p| {
-                    let a = BetaPosterior::new(ab.get(p.0)?.0, ab.get(p.0)?.1)?;
-                    let b = BetaPosterior::new(ab.get(p.1)?.0, ab.get(p.1)?.1)?;
-                    Some((a.prob_greater(&b), p.2))
+                    let (fa, fb) = (p.first as usize, p.second as usize);
+                    let a = BetaPosterior::new(ab.get(fa)?.0, ab.get(fa)?.1)?;
+                    let b = BetaPosterior::new(ab.get(fb)?.0, ab.get(fb)?.1)?;
+                    Some((a.prob_greater(&b), p.y))
                 })
                 .collect();
             let (pp, pe) = reliability(&prior);
