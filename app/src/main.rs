@@ -136,6 +136,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Diagnose(args) => diagnose::run(args),
+        Command::Tui(args) => uapa::tui::run(args),
         Command::Policies(cmd) => generate::policies(cmd),
         Command::Datasets(cmd) => generate::datasets(cmd),
         Command::Label(args) => generate::label(args),

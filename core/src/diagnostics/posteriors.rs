@@ -104,6 +104,19 @@ pub fn index_rows(set: &PreferenceSet, store: &TrajectoryStore) -> Option<Vec<us
     }
 }
 
+/// Raw store rows of one segment, given [`index_rows`]' result; `None` when it does not fit.
+pub fn segment_rows(
+    index: Option<&[usize]>,
+    store_len: usize,
+    seg: crate::prefs::Segment,
+) -> Option<Vec<usize>> {
+    let (a, b) = (seg.start as usize, seg.start as usize + seg.len as usize);
+    match index {
+        Some(q) => q.get(a..b).map(<[usize]>::to_vec),
+        None => (b <= store_len).then(|| (a..b).collect()),
+    }
+}
+
 /// Raw row of the first row of every segment, or the first segment that lies outside.
 pub fn segment_first_rows(set: &PreferenceSet, store: &TrajectoryStore) -> Result<Vec<usize>, u32> {
     let q = index_rows(set, store);

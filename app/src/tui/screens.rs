@@ -1,0 +1,914 @@
+//! The screens. Each is a [`Component`]: it changes its own state only in
+//! [`Component::update`] and draws from that state and the shared [`Workspace`].
+
+use ratatui::layout::{Constraint, Layout, Rect};
+use ratatui::style::{Color, Modifier, Style};
+use ratatui::text::{Line, Span};
+use ratatui::widgets::{Block, Cell, Dataset, Gauge, GraphType, Paragraph, Row, Table, Wrap};
+use ratatui::symbols::Marker;
+use ratatui::Frame;
+
+use super::action::Action;
+use super::data::{Columns, RowKind, Workspace};
+use super::draw::{bounds, line_chart, num, pdf_chart, pdf_spark, series_spark, COLORS};
+use super::view::TableView;
+
+/// A screen.
+pub trait Component {
+    /// Applies a screen-local action; returns a status message, if any.
+    fn update(&mut self, action: &Action, ws: &Workspace) -> Option<String>;
+    /// Draws the screen into `area`.
+    fn draw(&self, f: &mut Frame, area: Rect, ws: &Workspace);
+}
+
+const SELECTED: Style = Style::new().bg(Color::DarkGray).add_modifier(Modifier::BOLD);
+const HEADER: Style = Style::new().add_modifier(Modifier::BOLD).fg(Color::Yellow);
+
+/// Moves, sorts and jumps shared by the table screens.
+fn table_action(v: &mut TableView, a: &Action, t: &dyn Columns) -> Option<String> {
+    match a {
+        Action::Move(d) => v.step(*d),
+        Action::Jump(end) => v.jump(*end),
+        Action::SortNext => {
+            v.sort_next(t);
+            return Some(sort_text(v, t));
+        }
+        Action::SortReverse => {
+            v.reverse(t);
+            return Some(sort_text(v, t));
+        }
+        Action::Back if !v.filter.is_empty() => {
+            v.filter.clear();
+            let _ = v.refresh(t);
+            return Some("filter cleared".into());
+        }
+        _ => {}
+    }
+    None
+}
+
+fn sort_text(v: &TableView, t: &dyn Columns) -> String {
+    match v.sort {
+        Some((c, desc)) => format!(
+            "sorted by {} {}",
+            t.names()[c],
+            if desc { "descending" } else { "ascending" }
+        ),
+        None => "table order".into(),
+    }
+}
+
+/// Header cells: each display column names the data columns it shows; the sorted one
+/// gets an arrow (and, for a column showing two, the name of the one sorted by).
+fn header<'a>(cols: &[(&'a str, &[usize])], v: &TableView, t: &dyn Columns) -> Row<'a> {
+    let cells: Vec<String> = cols
+        .iter()
+        .map(|(n, data)| match v.sort {
+            Some((c, d)) if data.contains(&c) => {
+                let arrow = if d { "▼" } else { "▲" };
+                if data.len() > 1 {
+                    format!("{n} {}{arrow}", t.names()[c])
+                } else {
+                    format!("{n}{arrow}")
+                }
+            }
+            _ => (*n).to_string(),
+        })
+        .collect();
+    Row::new(cells).style(HEADER)
+}
+
+fn table_title(what: &str, v: &TableView, total: usize) -> String {
+    let mut t = format!(" {what} {} of {total}", v.order.len());
+    if !v.order.is_empty() {
+        t.push_str(&format!(" · row {}", v.selected + 1));
+    }
+    if !v.filter.is_empty() {
+        t.push_str(&format!(" · filter: {}", v.filter));
+    }
+    t.push(' ');
+    t
+}
+
+/// Per-trajectory (or per-segment) posteriors.
+#[derive(Debug, Default)]
+pub struct Trajectories {
+    /// Table view.
+    pub view: TableView,
+}
+
+impl Trajectories {
+    /// A view of every row.
+    pub fn new(ws: &Workspace) -> Self {
+        Trajectories {
+            view: TableView::new(&ws.rows),
+        }
+    }
+}
+
+impl Component for Trajectories {
+    fn update(&mut self, a: &Action, ws: &Workspace) -> Option<String> {
+        table_action(&mut self.view, a, &ws.rows)
+    }
+
+    fn draw(&self, f: &mut Frame, area: Rect, ws: &Workspace) {
+        let rows = &ws.rows;
+        let what = match rows.kind {
+            Some(RowKind::Trajectories) => "Trajectories",
+            _ => "Segments",
+        };
+        let detail = area.height >= 22;
+        let [top, bottom] = Layout::vertical([
+            Constraint::Min(5),
+            Constraint::Length(if detail { 9 } else { 0 }),
+        ])
+        .areas(area);
+        let body = top.height.saturating_sub(3) as usize;
+        let (off, window) = self.view.window(body);
+        let pdf_w = 8;
+        let mass = (rows.mass * 100.0).round();
+        let body_rows: Vec<Row> = window
+            .iter()
+            .enumerate()
+            .map(|(k, &r)| {
+                let i = r as usize;
+                let n = |c: usize, p: usize| num(rows.number(i, c), p);
+                let spark = rows
+                    .posterior(i)
+                    .map(|p| pdf_spark(&p, pdf_w))
+                    .unwrap_or_default();
+                let row = Row::new(vec![
+                    Cell::from(rows.id[i].to_string()),
+                    Cell::from(n(1, 1)),
+                    Cell::from(n(2, 1)),
+                    Cell::from(n(3, 3)),
+                    Cell::from(n(4, 4)),
+                    Cell::from(format!("{}–{}", n(5, 2), n(6, 2))),
+                    Cell::from(n(7, 1)),
+                    Cell::from(n(8, 1)),
+                    Cell::from(Span::styled(spark, Style::new().fg(Color::Cyan))),
+                    Cell::from(rows.text(i).to_string()),
+                ]);
+                if off + k == self.view.selected {
+                    row.style(SELECTED)
+                } else {
+                    row
+                }
+            })
+            .collect();
+        let ci = format!("{mass}% CI");
+        let cols: [(&str, &[usize]); 10] = [
+            ("id", &[0]),
+            ("α", &[1]),
+            ("β", &[2]),
+            ("mean", &[3]),
+            ("var", &[4]),
+            ("ci", &[5, 6]),
+            ("n", &[7]),
+            ("return", &[8]),
+            ("pdf", &[]),
+            ("source", &[9]),
+        ];
+        let hdr = header(&cols, &self.view, rows);
+        // 68 columns before the source: everything fits in 80.
+        let widths = [
+            Constraint::Length(6),
+            Constraint::Length(6),
+            Constraint::Length(6),
+            Constraint::Length(5),
+            Constraint::Length(6),
+            Constraint::Length(9),
+            Constraint::Length(6),
+            Constraint::Length(7),
+            Constraint::Length(pdf_w as u16),
+            Constraint::Min(6),
+        ];
+        let t = Table::new(body_rows, widths)
+            .header(hdr)
+            .block(Block::bordered().title(table_title(what, &self.view, rows.len())))
+            .column_spacing(1);
+        f.render_widget(t, top);
+        if !detail {
+            return;
+        }
+        let Some(i) = self.view.current() else {
+            f.render_widget(
+                Paragraph::new("no rows").block(Block::bordered().title(" selected ")),
+                bottom,
+            );
+            return;
+        };
+        let [info, chart] =
+            Layout::horizontal([Constraint::Length(34), Constraint::Min(20)]).areas(bottom);
+        let p = rows.posterior(i);
+        let mut lines = vec![
+            Line::from(format!(
+                "{} {}",
+                if rows.kind == Some(RowKind::Trajectories) { "trajectory" } else { "segment" },
+                rows.id[i]
+            )),
+            Line::from(format!("Beta({:.2}, {:.2})", rows.alpha[i], rows.beta[i])),
+            Line::from(format!(
+                "mean {}  sd {}",
+                num(rows.number(i, 3), 3),
+                num(rows.number(i, 4).sqrt(), 3)
+            )),
+            Line::from(format!("{ci}: {}–{}", num(rows.lo[i], 3), num(rows.hi[i], 3))),
+            Line::from(format!("return {}", num(rows.ret[i], 1))),
+        ];
+        if let Some(src) = Some(rows.text(i)).filter(|s| !s.is_empty()) {
+            lines.push(Line::from(format!("source {src}")));
+        }
+        f.render_widget(
+            Paragraph::new(lines).block(Block::bordered().title(" selected ")),
+            info,
+        );
+        if let Some(p) = p {
+            pdf_chart(f, chart, " Beta density ", &[(format!("{}", rows.id[i]), p)]);
+        }
+    }
+}
+
+/// Pairs, votes, margins, and a side-by-side detail of the selected pair.
+#[derive(Debug, Default)]
+pub struct Pairs {
+    /// Table view.
+    pub view: TableView,
+    /// Detail pane open.
+    pub detail: bool,
+    /// Observation dimension shown.
+    pub obs_dim: usize,
+    /// Action dimension shown.
+    pub act_dim: usize,
+}
+
+impl Pairs {
+    /// A view of every pair.
+    pub fn new(ws: &Workspace) -> Self {
+        Pairs {
+            view: TableView::new(&ws.pairs),
+            ..Default::default()
+        }
+    }
+}
+
+/// Moves a dimension index within `0..n`.
+fn step_dim(d: &mut usize, delta: i32, n: usize) {
+    if n > 0 {
+        *d = (*d as i64 + delta as i64).rem_euclid(n as i64) as usize;
+    }
+}
+
+impl Component for Pairs {
+    fn update(&mut self, a: &Action, ws: &Workspace) -> Option<String> {
+        match a {
+            Action::Select => {
+                self.detail = !self.detail && self.view.current().is_some();
+                None
+            }
+            Action::Back if self.detail => {
+                self.detail = false;
+                None
+            }
+            Action::Dim(obs, d) => {
+                let st = ws.store.as_ref()?;
+                if *obs {
+                    step_dim(&mut self.obs_dim, *d, st.obs_dim());
+                } else {
+                    step_dim(&mut self.act_dim, *d, st.act_dim());
+                }
+                Some(format!("showing obs[{}], act[{}]", self.obs_dim, self.act_dim))
+            }
+            _ => table_action(&mut self.view, a, &ws.pairs),
+        }
+    }
+
+    fn draw(&self, f: &mut Frame, area: Rect, ws: &Workspace) {
+        let pr = &ws.pairs;
+        let (top, bottom) = if self.detail {
+            let [t, b] = Layout::vertical([Constraint::Percentage(35), Constraint::Min(12)])
+                .areas(area);
+            (t, Some(b))
+        } else {
+            (area, None)
+        };
+        let body = top.height.saturating_sub(3) as usize;
+        let (off, window) = self.view.window(body);
+        let rows: Vec<Row> = window
+            .iter()
+            .enumerate()
+            .map(|(k, &r)| {
+                let i = r as usize;
+                let v = pr.votes[i];
+                let flags = &pr.flags[i];
+                let style = if flags.contains("margin") || flags.contains("suspect") {
+                    Style::new().fg(Color::Red)
+                } else if flags.contains("flipped") {
+                    Style::new().fg(Color::Yellow)
+                } else {
+                    Style::new()
+                };
+                let row = Row::new(vec![
+                    Cell::from(pr.pair[i].to_string()),
+                    Cell::from(pr.a[i].to_string()),
+                    Cell::from(pr.b[i].to_string()),
+                    Cell::from(v[0].to_string()),
+                    Cell::from(v[1].to_string()),
+                    Cell::from(v[2].to_string()),
+                    Cell::from(num(pr.p_first[i], 3)),
+                    Cell::from(num(pr.entropy[i], 2)),
+                    Cell::from(num(pr.margin[i], 2)),
+                    Cell::from(Span::styled(flags.clone(), style)),
+                ]);
+                if off + k == self.view.selected {
+                    row.style(SELECTED)
+                } else {
+                    row
+                }
+            })
+            .collect();
+        let cols: [(&str, &[usize]); 10] = [
+            ("pair", &[0]),
+            ("a", &[1]),
+            ("b", &[2]),
+            ("1st", &[3]),
+            ("2nd", &[4]),
+            ("tie", &[5]),
+            ("P(a≻b)", &[6]),
+            ("H", &[7]),
+            ("margin", &[8]),
+            ("flags", &[9]),
+        ];
+        // 54 columns before the flags: "flipped suspect margin✗" fits in 80.
+        let widths = [
+            Constraint::Length(6),
+            Constraint::Length(5),
+            Constraint::Length(5),
+            Constraint::Length(4),
+            Constraint::Length(4),
+            Constraint::Length(3),
+            Constraint::Length(6),
+            Constraint::Length(6),
+            Constraint::Length(6),
+            Constraint::Min(8),
+        ];
+        let t = Table::new(rows, widths)
+            .header(header(&cols, &self.view, pr))
+            .block(Block::bordered().title(table_title("Pairs", &self.view, pr.len())))
+            .column_spacing(1);
+        f.render_widget(t, top);
+        if let (Some(area), Some(i)) = (bottom, self.view.current()) {
+            draw_pair(f, area, ws, pr.pair[i], (self.obs_dim, self.act_dim));
+        }
+    }
+}
+
+/// One dimension of a segment over its rows (empty without a dataset).
+fn segment_series(ws: &Workspace, s: u32, obs: bool, dim: usize) -> Vec<f64> {
+    let (Some(rows), Some(st)) = (ws.segment_rows(s), ws.store.as_ref()) else {
+        return vec![];
+    };
+    rows.iter()
+        .filter_map(|&r| {
+            let row = if obs {
+                st.observations.row(r)
+            } else {
+                st.actions.row(r)
+            };
+            row.get(dim).map(|&x| x as f64)
+        })
+        .collect()
+}
+
+/// The two segments of `pair` side by side. Each line is one observation or action
+/// dimension as a sparkline, on a scale shared by both segments so they compare. `blind`
+/// (labelling) hides returns and posteriors so they cannot sway the vote and fills the
+/// space with more dimensions; otherwise one observation and one action dimension follow
+/// the return and posterior.
+fn draw_segments(
+    f: &mut Frame,
+    area: Rect,
+    ws: &Workspace,
+    pair: u32,
+    (obs_dim, act_dim): (usize, usize),
+    blind: bool,
+) {
+    let Some(set) = &ws.set else { return };
+    let p = set.pairs[pair as usize];
+    let [left, right] = Layout::horizontal([Constraint::Ratio(1, 2); 2]).areas(area);
+    let (od, ad) = ws
+        .store
+        .as_ref()
+        .map_or((0, 0), |st| (st.obs_dim(), st.act_dim()));
+    // As many dimensions as the height allows (two text lines less when not blind), split
+    // between observations and actions, at least one of each.
+    let room = (area.height.saturating_sub(if blind { 3 } else { 4 }) as usize).max(2);
+    let n_act = ad.min((room / 3).max(1));
+    let n_obs = od.min(room.saturating_sub(n_act).max(1));
+    let dims: Vec<(bool, usize)> = (0..n_obs)
+        .map(|k| (true, (obs_dim + k) % od.max(1)))
+        .chain((0..n_act).map(|k| (false, (act_dim + k) % ad.max(1))))
+        .collect();
+    let series: Vec<[Vec<f64>; 2]> = dims
+        .iter()
+        .map(|&(o, d)| [segment_series(ws, p.a, o, d), segment_series(ws, p.b, o, d)])
+        .collect();
+    for (k, (area, s)) in [(left, p.a), (right, p.b)].into_iter().enumerate() {
+        let seg = set.segments[s as usize];
+        let w = area.width.saturating_sub(11) as usize;
+        let mut lines = vec![];
+        if blind {
+            lines.push(Line::from(format!("{} rows from row {}", seg.len, seg.start)));
+        } else {
+            lines.push(Line::from(format!(
+                "segment {s} · rows {}+{} · return {}",
+                seg.start,
+                seg.len,
+                ws.segment_return(s).map_or("—".into(), |r| num(r, 1))
+            )));
+            lines.push(Line::from(ws.segment_posterior(s).map_or(String::new(), |p| {
+                format!("Beta({:.1}, {:.1}) mean {:.3}", p.alpha, p.beta, p.mean())
+            })));
+        }
+        if ws.store.is_none() || series.iter().all(|x| x[k].is_empty()) {
+            lines.push(Line::from("(open the dataset to see the segment)"));
+        }
+        for (&(o, d), xs) in dims.iter().zip(&series) {
+            if xs[k].is_empty() {
+                continue;
+            }
+            let b = bounds(xs[0].iter().chain(&xs[1]).copied());
+            lines.push(Line::from(vec![
+                Span::raw(format!("{}[{d:>2}] ", if o { "obs" } else { "act" })),
+                Span::styled(series_spark(&xs[k], b[0], b[1], w), Style::new().fg(COLORS[k])),
+            ]));
+        }
+        let name = if k == 0 { " 1 · left " } else { " 2 · right " };
+        f.render_widget(Paragraph::new(lines).block(Block::bordered().title(name)), area);
+    }
+}
+
+/// A pair in detail: both segments, the votes per group and round, both densities.
+fn draw_pair(f: &mut Frame, area: Rect, ws: &Workspace, pair: u32, dims: (usize, usize)) {
+    let Some(set) = &ws.set else { return };
+    let p = set.pairs[pair as usize];
+    let [segs, lower] =
+        Layout::vertical([Constraint::Percentage(50), Constraint::Min(4)]).areas(area);
+    draw_segments(f, segs, ws, pair, dims, false);
+    let [votes, chart] =
+        Layout::horizontal([Constraint::Length(40), Constraint::Min(20)]).areas(lower);
+    let mut vrows: Vec<Row> = set
+        .votes
+        .iter()
+        .filter(|v| v.pair == pair)
+        .map(|v| {
+            Row::new(vec![
+                set.groups[v.group as usize].name.clone(),
+                v.round.to_string(),
+                v.first.to_string(),
+                v.second.to_string(),
+                v.tie.to_string(),
+            ])
+        })
+        .collect();
+    if vrows.is_empty() {
+        vrows.push(Row::new(vec!["(no votes yet)".to_string()]));
+    }
+    f.render_widget(
+        Table::new(
+            vrows,
+            [
+                Constraint::Min(10),
+                Constraint::Length(5),
+                Constraint::Length(4),
+                Constraint::Length(4),
+                Constraint::Length(4),
+            ],
+        )
+        .header(Row::new(vec!["group", "round", "1st", "2nd", "tie"]).style(HEADER))
+        .block(Block::bordered().title(format!(" pair {pair}: votes "))),
+        votes,
+    );
+    let dens: Vec<(String, _)> = [p.a, p.b]
+        .iter()
+        .filter_map(|&s| Some((format!("segment {s}"), ws.segment_posterior(s)?)))
+        .collect();
+    pdf_chart(f, chart, " posteriors of φ ", &dens);
+}
+
+/// Annotator groups, whole-set agreement and rounds.
+#[derive(Debug, Default)]
+pub struct Groups {
+    /// Selected group.
+    pub selected: usize,
+}
+
+impl Component for Groups {
+    fn update(&mut self, a: &Action, ws: &Workspace) -> Option<String> {
+        let n = ws.report.as_ref().map_or(0, |r| r.groups.len());
+        match a {
+            Action::Move(d) if n > 0 => {
+                self.selected = (self.selected as i64 + d).clamp(0, n as i64 - 1) as usize
+            }
+            Action::Jump(end) => self.selected = if *end { n.saturating_sub(1) } else { 0 },
+            _ => {}
+        }
+        None
+    }
+
+    fn draw(&self, f: &mut Frame, area: Rect, ws: &Workspace) {
+        let (Some(r), Some(set)) = (&ws.report, &ws.set) else {
+            f.render_widget(
+                Paragraph::new("No labels loaded: open label files or a preference set.")
+                    .block(Block::bordered().title(" Groups ")),
+                area,
+            );
+            return;
+        };
+        let s = &r.set;
+        let opt = |x: Option<f64>| x.map_or("—".into(), |v| format!("{v:.3}"));
+        let summary = vec![
+            Line::from(format!(
+                "{} votes on {} pairs by {} groups · tie rate {:.3}",
+                s.votes, s.pairs, s.groups, s.tie_rate
+            )),
+            Line::from(format!(
+                "Fleiss κ {} · Krippendorff α {} · flipped {} of {} multi-round pairs ({})",
+                opt(s.fleiss_kappa),
+                opt(s.krippendorff_alpha),
+                s.flipped_pairs,
+                s.multi_round_pairs,
+                opt(s.flip_rate)
+            )),
+            Line::from(format!(
+                "Dawid–Skene: {} iterations{}",
+                r.dawid_skene.iterations,
+                if r.dawid_skene.converged { ", converged" } else { ", iteration cap reached" }
+            )),
+        ];
+        let [top, mid, bottom] = Layout::vertical([
+            Constraint::Length(5),
+            Constraint::Min(4),
+            Constraint::Length((s.rounds.len() as u16 + 3).min(12)),
+        ])
+        .areas(area);
+        f.render_widget(
+            Paragraph::new(summary)
+                .wrap(Wrap { trim: true })
+                .block(Block::bordered().title(" Agreement ")),
+            top,
+        );
+        let rows: Vec<Row> = r
+            .groups
+            .iter()
+            .enumerate()
+            .map(|(k, g)| {
+                let kind = set
+                    .groups
+                    .get(g.group as usize)
+                    .map_or("", |x| match x.kind {
+                        uapa_core::prefs::GroupKind::Human => "human",
+                        uapa_core::prefs::GroupKind::Scripted => "scripted",
+                        uapa_core::prefs::GroupKind::Simulated => "simulated",
+                    });
+                let row = Row::new(vec![
+                    g.name.clone(),
+                    kind.to_string(),
+                    g.votes.to_string(),
+                    format!("{:.3}", g.tie_rate),
+                    g.compared.to_string(),
+                    opt(g.agreement),
+                    opt(r.dawid_skene.reliability.get(g.group as usize).copied()),
+                ]);
+                if k == self.selected {
+                    row.style(SELECTED)
+                } else {
+                    row
+                }
+            })
+            .collect();
+        f.render_widget(
+            Table::new(
+                rows,
+                [
+                    Constraint::Min(12),
+                    Constraint::Length(9),
+                    Constraint::Length(7),
+                    Constraint::Length(6),
+                    Constraint::Length(8),
+                    Constraint::Length(9),
+                    Constraint::Length(11),
+                ],
+            )
+            .header(
+                Row::new(vec!["group", "kind", "votes", "ties", "compared", "agreement", "reliability"])
+                    .style(HEADER),
+            )
+            .block(Block::bordered().title(" Groups (agreement with the others' majority; Dawid–Skene reliability) ")),
+            mid,
+        );
+        let rrows: Vec<Row> = s
+            .rounds
+            .iter()
+            .map(|x| {
+                Row::new(vec![
+                    x.round.to_string(),
+                    x.votes.to_string(),
+                    x.pairs.to_string(),
+                    format!("{:.3}", x.tie_rate),
+                    opt(x.fleiss_kappa),
+                    format!("{} / {}", x.flips_from_previous, x.compared_with_previous),
+                    if x.compared_with_previous > 0 {
+                        format!(
+                            "{:.3}",
+                            x.flips_from_previous as f64 / x.compared_with_previous as f64
+                        )
+                    } else {
+                        "—".into()
+                    },
+                ])
+            })
+            .collect();
+        f.render_widget(
+            Table::new(
+                rrows,
+                [
+                    Constraint::Length(6),
+                    Constraint::Length(8),
+                    Constraint::Length(7),
+                    Constraint::Length(6),
+                    Constraint::Length(7),
+                    Constraint::Length(14),
+                    Constraint::Length(9),
+                ],
+            )
+            .header(
+                Row::new(vec!["round", "votes", "pairs", "ties", "κ", "flips/compared", "flip rate"])
+                    .style(HEADER),
+            )
+            .block(Block::bordered().title(" Rounds ")),
+            bottom,
+        );
+    }
+}
+
+/// The followed run: progress, loss terms and evaluation returns as live charts.
+#[derive(Debug, Default)]
+pub struct Training;
+
+impl Component for Training {
+    fn update(&mut self, _a: &Action, _ws: &Workspace) -> Option<String> {
+        None
+    }
+
+    fn draw(&self, f: &mut Frame, area: Rect, ws: &Workspace) {
+        let Some(run) = &ws.run else {
+            f.render_widget(
+                Paragraph::new(
+                    "No run directory open. Follow a run while it trains:\n\n  uapa train --config presets/quick.toml --out runs/quick &\n  uapa tui runs/quick",
+                )
+                .block(Block::bordered().title(" Training ")),
+                area,
+            );
+            return;
+        };
+        let [head, charts, table] = Layout::vertical([
+            Constraint::Length(3),
+            Constraint::Min(8),
+            Constraint::Length((run.evals.len() as u16 + 3).clamp(4, 9)),
+        ])
+        .areas(area);
+        let (step, of, phase) = run
+            .status
+            .as_ref()
+            .map_or((0, 0, "waiting"), |s| (s.step, s.of, s.phase.as_str()));
+        let round = run.metrics.last().map_or(0, |m| m.round);
+        let rounds = run.inputs.rounds.map_or("?".into(), |r| r.to_string());
+        let label = format!(
+            "{} · {phase} · round {} of {rounds} · step {step} of {of}",
+            run.inputs.method.as_deref().unwrap_or("bc"),
+            round + 1,
+        );
+        f.render_widget(
+            Gauge::default()
+                .block(Block::bordered().title(format!(
+                    " run {} ",
+                    run.dir.file_name().map_or(String::new(), |n| n.to_string_lossy().into_owned())
+                )))
+                .gauge_style(Style::new().fg(Color::Green))
+                .ratio(if of > 0 { (step as f64 / of as f64).clamp(0.0, 1.0) } else { 0.0 })
+                .label(label),
+            head,
+        );
+        let [loss, ret] =
+            Layout::horizontal([Constraint::Percentage(60), Constraint::Percentage(40)]).areas(charts);
+        let mut names: Vec<String> = vec!["loss".into()];
+        for m in &run.metrics {
+            for k in m.terms.keys() {
+                if matches!(k.as_str(), "mle" | "prior" | "bc") && !names.contains(k) {
+                    names.push(k.clone());
+                }
+            }
+        }
+        let pts: Vec<Vec<(f64, f64)>> = names
+            .iter()
+            .map(|n| {
+                run.metrics
+                    .iter()
+                    .filter_map(|m| {
+                        let v = if n == "loss" { Some(m.loss) } else { m.terms.get(n).copied() };
+                        v.map(|v| (m.step as f64, v))
+                    })
+                    .collect()
+            })
+            .collect();
+        let xb = match (run.metrics.first(), run.metrics.last()) {
+            (Some(a), Some(b)) if b.step > a.step => [a.step as f64, b.step as f64],
+            _ => [0.0, 1.0],
+        };
+        let yb = bounds(pts.iter().flatten().map(|p| p.1));
+        let data = names
+            .iter()
+            .zip(&pts)
+            .enumerate()
+            .map(|(i, (n, p))| {
+                Dataset::default()
+                    .name(n.clone())
+                    .marker(Marker::Braille)
+                    .graph_type(GraphType::Line)
+                    .style(Style::new().fg(COLORS[i % COLORS.len()]))
+                    .data(p)
+            })
+            .collect();
+        line_chart(f, loss, " loss terms per step ", data, xb, yb, "step");
+        let mut rp: Vec<(f64, f64)> = Vec::new();
+        if let Some(r0) = run.inputs.reference_return {
+            rp.push((0.0, r0));
+        }
+        rp.extend(run.evals.iter().enumerate().map(|(i, e)| ((i + 1) as f64, e.mean)));
+        let refline: Vec<(f64, f64)> = run
+            .inputs
+            .reference_return
+            .map(|r0| vec![(0.0, r0), (run.evals.len().max(1) as f64, r0)])
+            .unwrap_or_default();
+        let xb = [0.0, (run.evals.len().max(1)) as f64];
+        let yb = bounds(rp.iter().chain(&refline).map(|p| p.1));
+        let mut data = vec![Dataset::default()
+            .name("return")
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Line)
+            .style(Style::new().fg(Color::Green))
+            .data(&rp)];
+        if !refline.is_empty() {
+            data.push(
+                Dataset::default()
+                    .name("BC reference")
+                    .marker(Marker::Dot)
+                    .graph_type(GraphType::Line)
+                    .style(Style::new().fg(Color::DarkGray))
+                    .data(&refline),
+            );
+        }
+        line_chart(f, ret, " evaluation return per round ", data, xb, yb, "round");
+        let rows: Vec<Row> = run
+            .evals
+            .iter()
+            .enumerate()
+            .map(|(i, e)| {
+                Row::new(vec![
+                    (i + 1).to_string(),
+                    format!("{:.1} ± {:.1}", e.mean, e.std),
+                    e.normalised.map_or("—".into(), |x| format!("{x:.1}")),
+                ])
+            })
+            .collect();
+        f.render_widget(
+            Table::new(rows, [Constraint::Length(6), Constraint::Length(18), Constraint::Length(10)])
+                .header(Row::new(vec!["round", "return", "normalised"]).style(HEADER))
+                .block(Block::bordered().title(format!(
+                    " evaluations (BC reference {}) ",
+                    run.inputs.reference_return.map_or("—".into(), |r| format!("{r:.1}"))
+                ))),
+            table,
+        );
+    }
+}
+
+/// Hand labelling of the suggested queries.
+#[derive(Debug, Default)]
+pub struct Label {
+    /// First observation dimension shown.
+    pub obs_dim: usize,
+    /// First action dimension shown.
+    pub act_dim: usize,
+    /// The last pair voted on and its P(a≻b) before the vote.
+    pub last: Option<(u32, f64)>,
+}
+
+impl Label {
+    /// Draws the current query of `session`.
+    pub fn draw_session(
+        &self,
+        f: &mut Frame,
+        area: Rect,
+        ws: &Workspace,
+        session: Option<&uapa_core::labeling::LabelSession>,
+        keys: &super::keys::KeyMap,
+    ) {
+        use super::keys::Cmd;
+        let Some(s) = session else {
+            f.render_widget(
+                Paragraph::new(
+                    "Labelling writes your votes into a preference set as a new group.\n\nOpen one (`uapa tui prefs.json`), or with label files pass --save FILE.json.",
+                )
+                .wrap(Wrap { trim: false })
+                .block(Block::bordered().title(" Label ")),
+                area,
+            );
+            return;
+        };
+        let (g, round) = s.group_round();
+        let (done, skipped, left) = s.progress();
+        let gname = &s.set().groups[g as usize].name;
+        let [head, body, foot] = Layout::vertical([
+            Constraint::Length(4),
+            Constraint::Min(6),
+            Constraint::Length(4),
+        ])
+        .areas(area);
+        let file = s
+            .path()
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let p_of = |pair: u32| ws.pairs.p_first.get(pair as usize).copied();
+        let mut lines = vec![Line::from(format!(
+            "group `{gname}` · round {round} · {done} answered · {skipped} skipped · {left} left"
+        ))];
+        if let Some((pair, before)) = self.last {
+            lines.push(Line::from(format!(
+                "last vote: pair {pair}, P(a≻b) {} → {} over all groups",
+                num(before, 3),
+                p_of(pair).map_or("—".into(), |x| num(x, 3))
+            )));
+        }
+        f.render_widget(
+            Paragraph::new(lines).block(
+                Block::bordered().title(format!(" Label → {file}, saved after every vote ")),
+            ),
+            head,
+        );
+        let Some(pair) = s.current() else {
+            f.render_widget(
+                Paragraph::new("All suggested queries are answered or skipped. `u` takes the last answer back.")
+                    .block(Block::bordered()),
+                body,
+            );
+            return;
+        };
+        // Returns, posteriors and others' votes stay hidden: they would sway the vote.
+        draw_segments(f, body, ws, pair, (self.obs_dim, self.act_dim), true);
+        let k = |c: Cmd| keys.keys_of(c);
+        f.render_widget(
+            Paragraph::new(format!(
+                "{} left better · {} right better · {} equally good · {} skip · {} undo · {} {} {} {} change dims",
+                k(Cmd::VoteFirst),
+                k(Cmd::VoteSecond),
+                k(Cmd::VoteTie),
+                k(Cmd::Skip),
+                k(Cmd::Undo),
+                k(Cmd::ObsPrev),
+                k(Cmd::ObsNext),
+                k(Cmd::ActPrev),
+                k(Cmd::ActNext),
+            ))
+            .wrap(Wrap { trim: true })
+            .block(Block::bordered().title(format!(" query: pair {pair} ({} of the queue) ", done + skipped + 1))),
+            foot,
+        );
+    }
+}
+
+impl Component for Label {
+    fn update(&mut self, a: &Action, ws: &Workspace) -> Option<String> {
+        if let Action::Voted(pair, before) = a {
+            self.last = Some((*pair, *before));
+            return None;
+        }
+        if let Action::Dim(obs, d) = a {
+            let st = ws.store.as_ref()?;
+            if *obs {
+                step_dim(&mut self.obs_dim, *d, st.obs_dim());
+            } else {
+                step_dim(&mut self.act_dim, *d, st.act_dim());
+            }
+            return Some(format!("showing obs[{}], act[{}]", self.obs_dim, self.act_dim));
+        }
+        None
+    }
+
+    fn draw(&self, f: &mut Frame, area: Rect, ws: &Workspace) {
+        self.draw_session(f, area, ws, None, &Default::default());
+    }
+}
+
