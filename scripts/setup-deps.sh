@@ -13,7 +13,8 @@ say() { printf 'setup: %s\n' "$*" >&2; }
 # --- apt packages -----------------------------------------------------------
 # fonts-dejavu-core: the TTF font report figures are rendered with (PNG text).
 # slurm-wlm: the single-node Slurm the grid test starts (scripts/slurm-local.sh).
-apt_pkgs=(libhdf5-dev pkg-config fonts-dejavu-core slurm-wlm)
+# tmux: the real terminal the TUI test drives (tests/tests/tui.rs).
+apt_pkgs=(libhdf5-dev pkg-config fonts-dejavu-core slurm-wlm tmux)
 missing=()
 for p in "${apt_pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

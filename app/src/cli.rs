@@ -95,9 +95,11 @@ Examples:
   uapa diagnose crowd/ scripted/ --group-weight uni-rlhf-scripted=0.5 --tie-weight 0")]
     Diagnose(DiagnoseArgs),
     /// Terminal UI: explore posteriors, pairs and groups, follow a run, label pairs yourself.
-    #[command(long_about = "Terminal UI over labels, a dataset and/or a run directory: \
+    #[command(
+        long_about = "Terminal UI over labels, a dataset and/or a run directory: \
 explore per-trajectory Beta posteriors, pairs and annotator groups, follow a training run \
-while it is written, and label the most informative pairs yourself as a new annotator group.")]
+while it is written, and label the most informative pairs yourself as a new annotator group."
+    )]
     Tui(uapa::tui::TuiArgs),
     /// Behaviour policies: train linear policies with Augmented Random Search in MuJoCo.
     #[command(subcommand)]

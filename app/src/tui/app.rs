@@ -120,10 +120,16 @@ impl App {
                 _ => None,
             };
         }
-        let cmd = self.keys.command(ev)?;
-        if self.help && !matches!(cmd, Cmd::Quit | Cmd::Help | Cmd::Back) {
-            return Some(Action::Help);
+        let cmd = self.keys.command(ev);
+        if self.help {
+            // Any key closes the help; quit still quits.
+            return Some(if cmd == Some(Cmd::Quit) {
+                Action::Quit
+            } else {
+                Action::Help
+            });
         }
+        let cmd = cmd?;
         let label = self.screen == Screen::Label;
         Some(match cmd {
             Cmd::Quit => Action::Quit,
@@ -157,9 +163,7 @@ impl App {
             Cmd::VoteTie if label => Action::Vote(Vote::Tie),
             Cmd::Undo if label => Action::Undo,
             Cmd::Skip if label => Action::Skip,
-            Cmd::VoteFirst | Cmd::VoteSecond | Cmd::VoteTie | Cmd::Undo | Cmd::Skip => {
-                return None
-            }
+            Cmd::VoteFirst | Cmd::VoteSecond | Cmd::VoteTie | Cmd::Undo | Cmd::Skip => return None,
         })
     }
 
@@ -294,11 +298,17 @@ impl App {
                 let r = match self.screen {
                     Screen::Trajectories => {
                         self.trajectories.view.filter = p.text;
-                        self.trajectories.view.refresh(&ws.rows).map(|_| self.trajectories.view.order.len())
+                        self.trajectories
+                            .view
+                            .refresh(&ws.rows)
+                            .map(|_| self.trajectories.view.order.len())
                     }
                     Screen::Pairs => {
                         self.pairs.view.filter = p.text;
-                        self.pairs.view.refresh(&ws.pairs).map(|_| self.pairs.view.order.len())
+                        self.pairs
+                            .view
+                            .refresh(&ws.pairs)
+                            .map(|_| self.pairs.view.order.len())
                     }
                     _ => Ok(0),
                 };

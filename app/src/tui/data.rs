@@ -250,7 +250,11 @@ impl PairRows {
     pub fn build(report: &Report, margins: &[Option<(f64, bool)>]) -> Self {
         let n = report.pairs.len();
         let mut suspect = vec![false; n];
-        for s in report.suspects.iter().filter(|s| s.contradiction >= SUSPECT_AT) {
+        for s in report
+            .suspects
+            .iter()
+            .filter(|s| s.contradiction >= SUSPECT_AT)
+        {
             if let Some(x) = suspect.get_mut(s.pair as usize) {
                 *x = true;
             }
@@ -357,12 +361,15 @@ impl RunView {
             return None;
         }
         self.rounds_seen = Some(n);
-        (0..n.max(1)).rev().find_map(|r| follow::read_round(&self.dir, r)).map(|rf| {
-            rf.pairs
-                .iter()
-                .map(|p| (p.pair, p.margin, p.contradicts))
-                .collect()
-        })
+        (0..n.max(1))
+            .rev()
+            .find_map(|r| follow::read_round(&self.dir, r))
+            .map(|rf| {
+                rf.pairs
+                    .iter()
+                    .map(|p| (p.pair, p.margin, p.contradicts))
+                    .collect()
+            })
     }
 }
 

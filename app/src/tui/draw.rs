@@ -14,7 +14,11 @@ const BARS: [char; 8] = ['▁', '▂', '▃', '▄', '▅', '▆', '▇', '█']
 /// A number in at most `w` characters, `—` when missing.
 pub fn num(x: f64, prec: usize) -> String {
     // No "-0.00": a value that rounds to zero prints as zero.
-    let x = if x.abs() < 0.5 * 10f64.powi(-(prec as i32)) && x.abs() < 1e-12 { 0.0 } else { x };
+    let x = if x.abs() < 0.5 * 10f64.powi(-(prec as i32)) && x.abs() < 1e-12 {
+        0.0
+    } else {
+        x
+    };
     if x.is_nan() {
         "—".into()
     } else if x != 0.0 && (x.abs() >= 1e5 || x.abs() < 10f64.powi(-(prec as i32))) {
@@ -51,7 +55,10 @@ pub fn series_spark(xs: &[f64], lo: f64, hi: f64, width: usize) -> String {
     let n = xs.len().min(width);
     (0..n)
         .map(|i| {
-            let (a, b) = (i * xs.len() / n, ((i + 1) * xs.len() / n).max(i * xs.len() / n + 1));
+            let (a, b) = (
+                i * xs.len() / n,
+                ((i + 1) * xs.len() / n).max(i * xs.len() / n + 1),
+            );
             let v = xs[a..b].iter().sum::<f64>() / (b - a) as f64;
             let t = if hi > lo { (v - lo) / (hi - lo) } else { 0.5 };
             BARS[(t * 7.0).round().clamp(0.0, 7.0) as usize]
@@ -124,11 +131,7 @@ pub fn line_chart(
                 .bounds(x)
                 .labels(vec![lab(x[0]), lab(x[1])]),
         )
-        .y_axis(
-            Axis::default()
-                .bounds(y)
-                .labels(vec![lab(y[0]), lab(y[1])]),
-        );
+        .y_axis(Axis::default().bounds(y).labels(vec![lab(y[0]), lab(y[1])]));
     f.render_widget(chart, area);
 }
 
@@ -136,7 +139,9 @@ pub fn line_chart(
 pub fn bounds(xs: impl Iterator<Item = f64>) -> [f64; 2] {
     let (lo, hi) = xs
         .filter(|x| x.is_finite())
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(x), b.max(x))
+        });
     if !lo.is_finite() {
         return [0.0, 1.0];
     }

@@ -90,11 +90,26 @@ impl Cmd {
         (Cmd::Quit, "quit", &["q", "ctrl-c"], "quit"),
         (Cmd::Help, "help", &["?", "f1"], "this help"),
         (Cmd::NextScreen, "next-screen", &["tab"], "next screen"),
-        (Cmd::PrevScreen, "prev-screen", &["backtab"], "previous screen"),
-        (Cmd::ShowTrajectories, "show-trajectories", &["f2"], "trajectories screen"),
+        (
+            Cmd::PrevScreen,
+            "prev-screen",
+            &["backtab"],
+            "previous screen",
+        ),
+        (
+            Cmd::ShowTrajectories,
+            "show-trajectories",
+            &["f2"],
+            "trajectories screen",
+        ),
         (Cmd::ShowPairs, "show-pairs", &["f3"], "pairs screen"),
         (Cmd::ShowGroups, "show-groups", &["f4"], "groups screen"),
-        (Cmd::ShowTraining, "show-training", &["f5"], "training screen"),
+        (
+            Cmd::ShowTraining,
+            "show-training",
+            &["f5"],
+            "training screen",
+        ),
         (Cmd::ShowLabel, "show-label", &["f6"], "label screen"),
         (Cmd::Up, "up", &["up", "k"], "row up"),
         (Cmd::Down, "down", &["down", "j"], "row down"),
@@ -113,8 +128,18 @@ impl Cmd {
         (Cmd::ObsPrev, "obs-prev", &["["], "prev. observation dim."),
         (Cmd::ActNext, "act-next", &["}"], "next action dim."),
         (Cmd::ActPrev, "act-prev", &["{"], "prev. action dim."),
-        (Cmd::VoteFirst, "vote-first", &["1"], "label: left is better"),
-        (Cmd::VoteSecond, "vote-second", &["2"], "label: right is better"),
+        (
+            Cmd::VoteFirst,
+            "vote-first",
+            &["1"],
+            "label: left is better",
+        ),
+        (
+            Cmd::VoteSecond,
+            "vote-second",
+            &["2"],
+            "label: right is better",
+        ),
         (Cmd::VoteTie, "vote-tie", &["="], "label: equally good"),
         (Cmd::Undo, "undo", &["u"], "label: undo last answer"),
         (Cmd::Skip, "skip", &["n"], "label: skip this query"),
@@ -213,7 +238,9 @@ impl Default for KeyMap {
                 .map(|(c, _, keys, _)| {
                     (
                         *c,
-                        keys.iter().map(|k| parse_key(k).expect("valid default")).collect(),
+                        keys.iter()
+                            .map(|k| parse_key(k).expect("valid default"))
+                            .collect(),
                     )
                 })
                 .collect(),
@@ -230,7 +257,10 @@ impl KeyMap {
         for (name, v) in t {
             let cmd = Cmd::from_name(&name).ok_or_else(|| {
                 let names: Vec<&str> = Cmd::TABLE.iter().map(|x| x.1).collect();
-                format!("unknown command `{name}`; commands are: {}", names.join(", "))
+                format!(
+                    "unknown command `{name}`; commands are: {}",
+                    names.join(", ")
+                )
             })?;
             let keys: Vec<String> = match v {
                 toml::Value::String(s) => vec![s],
@@ -241,7 +271,11 @@ impl KeyMap {
                         o => Err(format!("`{name}`: expected key strings, found {o}")),
                     })
                     .collect::<Result<_, _>>()?,
-                o => return Err(format!("`{name}`: expected a key or a list of keys, found {o}")),
+                o => {
+                    return Err(format!(
+                        "`{name}`: expected a key or a list of keys, found {o}"
+                    ))
+                }
             };
             let keys = keys
                 .iter()
@@ -265,7 +299,10 @@ impl KeyMap {
         let alt = ev.modifiers.contains(KeyModifiers::ALT);
         self.bindings
             .iter()
-            .find(|(_, keys)| keys.iter().any(|k| k.0 == ev.code && k.1 == ctrl && k.2 == alt))
+            .find(|(_, keys)| {
+                keys.iter()
+                    .any(|k| k.0 == ev.code && k.1 == ctrl && k.2 == alt)
+            })
             .map(|(c, _)| *c)
     }
 
@@ -297,7 +334,10 @@ mod tests {
         assert_eq!(km.command(&ev(KeyCode::Char('s'))), None);
         assert_eq!(km.keys_of(Cmd::Quit), "x, ctrl-q");
         let e = KeyMap::from_toml("sortt = \"o\"").unwrap_err();
-        assert!(e.contains("unknown command `sortt`") && e.contains("vote-first"), "{e}");
+        assert!(
+            e.contains("unknown command `sortt`") && e.contains("vote-first"),
+            "{e}"
+        );
         let e = KeyMap::from_toml("sort = \"meta-o\"").unwrap_err();
         assert!(e.contains("unknown key `meta-o`"), "{e}");
         for (_, _, keys, _) in Cmd::TABLE {

@@ -31,7 +31,8 @@ use keys::KeyMap;
 
 /// Arguments of `uapa tui`.
 #[derive(Debug, Clone, clap::Args)]
-#[command(after_help = "Screens: Trajectories (Beta posteriors per trajectory, or per segment \
+#[command(
+    after_help = "Screens: Trajectories (Beta posteriors per trajectory, or per segment \
 without a dataset), Pairs (votes, P(a≻b), regret margins, flags; enter opens both segments \
 side by side), Groups (agreement, reliability, κ/α, flips between rounds), Training (follows a \
 run directory while it is written), Label (you become an annotator group: 1 / 2 / = vote, u \
@@ -40,7 +41,8 @@ undoes, n skips; every vote is saved at once). Press ? inside for every key.
 Examples:
   uapa tui hopper.prefs.json --dataset hopper-medium-replay-v2.hdf5
   uapa tui crowd_labels/ scripted_labels/ --save mine.prefs.json
-  uapa tui runs/quick                 # a run: its labels, dataset and live training curves")]
+  uapa tui runs/quick                 # a run: its labels, dataset and live training curves"
+)]
 pub struct TuiArgs {
     /// Preference sets, label files or folders, a dataset (D4RL / robomimic HDF5) and/or a
     /// run directory, in any order.
@@ -59,8 +61,8 @@ pub struct TuiArgs {
     /// ~/.config/uapa/keys.toml when present).
     #[arg(long)]
     pub keys: Option<PathBuf>,
-    /// Credible-interval mass.
-    #[arg(long, default_value_t = 0.9)]
+    /// Credible-interval mass (as in `uapa diagnose`).
+    #[arg(long, default_value_t = 0.95)]
     pub mass: f64,
 }
 
@@ -92,11 +94,7 @@ pub fn prepare(a: &TuiArgs) -> Result<App> {
     let mut ws = data::load(&inputs, opts)?;
     // Labelling needs a preference-set file to write to.
     let save = a.save.clone().or_else(|| {
-        let sets: Vec<&PathBuf> = inputs
-            .labels
-            .iter()
-            .filter(|p| is_prefset(p))
-            .collect();
+        let sets: Vec<&PathBuf> = inputs.labels.iter().filter(|p| is_prefset(p)).collect();
         (inputs.labels.len() == 1 && sets.len() == 1).then(|| sets[0].clone())
     });
     let session = match (&save, &ws.set, &ws.report) {

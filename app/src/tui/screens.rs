@@ -3,9 +3,9 @@
 
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
+use ratatui::symbols::Marker;
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Cell, Dataset, Gauge, GraphType, Paragraph, Row, Table, Wrap};
-use ratatui::symbols::Marker;
 use ratatui::Frame;
 
 use super::action::Action;
@@ -21,7 +21,9 @@ pub trait Component {
     fn draw(&self, f: &mut Frame, area: Rect, ws: &Workspace);
 }
 
-const SELECTED: Style = Style::new().bg(Color::DarkGray).add_modifier(Modifier::BOLD);
+const SELECTED: Style = Style::new()
+    .bg(Color::DarkGray)
+    .add_modifier(Modifier::BOLD);
 const HEADER: Style = Style::new().add_modifier(Modifier::BOLD).fg(Color::Yellow);
 
 /// Moves, sorts and jumps shared by the table screens.
@@ -204,7 +206,11 @@ impl Component for Trajectories {
         let mut lines = vec![
             Line::from(format!(
                 "{} {}",
-                if rows.kind == Some(RowKind::Trajectories) { "trajectory" } else { "segment" },
+                if rows.kind == Some(RowKind::Trajectories) {
+                    "trajectory"
+                } else {
+                    "segment"
+                },
                 rows.id[i]
             )),
             Line::from(format!("Beta({:.2}, {:.2})", rows.alpha[i], rows.beta[i])),
@@ -213,7 +219,11 @@ impl Component for Trajectories {
                 num(rows.number(i, 3), 3),
                 num(rows.number(i, 4).sqrt(), 3)
             )),
-            Line::from(format!("{ci}: {}–{}", num(rows.lo[i], 3), num(rows.hi[i], 3))),
+            Line::from(format!(
+                "{ci}: {}–{}",
+                num(rows.lo[i], 3),
+                num(rows.hi[i], 3)
+            )),
             Line::from(format!("return {}", num(rows.ret[i], 1))),
         ];
         if let Some(src) = Some(rows.text(i)).filter(|s| !s.is_empty()) {
@@ -224,7 +234,12 @@ impl Component for Trajectories {
             info,
         );
         if let Some(p) = p {
-            pdf_chart(f, chart, " Beta density ", &[(format!("{}", rows.id[i]), p)]);
+            pdf_chart(
+                f,
+                chart,
+                " Beta density ",
+                &[(format!("{}", rows.id[i]), p)],
+            );
         }
     }
 }
@@ -277,7 +292,10 @@ impl Component for Pairs {
                 } else {
                     step_dim(&mut self.act_dim, *d, st.act_dim());
                 }
-                Some(format!("showing obs[{}], act[{}]", self.obs_dim, self.act_dim))
+                Some(format!(
+                    "showing obs[{}], act[{}]",
+                    self.obs_dim, self.act_dim
+                ))
             }
             _ => table_action(&mut self.view, a, &ws.pairs),
         }
@@ -286,8 +304,8 @@ impl Component for Pairs {
     fn draw(&self, f: &mut Frame, area: Rect, ws: &Workspace) {
         let pr = &ws.pairs;
         let (top, bottom) = if self.detail {
-            let [t, b] = Layout::vertical([Constraint::Percentage(35), Constraint::Min(12)])
-                .areas(area);
+            let [t, b] =
+                Layout::vertical([Constraint::Percentage(35), Constraint::Min(12)]).areas(area);
             (t, Some(b))
         } else {
             (area, None)
@@ -418,7 +436,10 @@ fn draw_segments(
         let w = area.width.saturating_sub(11) as usize;
         let mut lines = vec![];
         if blind {
-            lines.push(Line::from(format!("{} rows from row {}", seg.len, seg.start)));
+            lines.push(Line::from(format!(
+                "{} rows from row {}",
+                seg.len, seg.start
+            )));
         } else {
             lines.push(Line::from(format!(
                 "segment {s} · rows {}+{} · return {}",
@@ -426,9 +447,11 @@ fn draw_segments(
                 seg.len,
                 ws.segment_return(s).map_or("—".into(), |r| num(r, 1))
             )));
-            lines.push(Line::from(ws.segment_posterior(s).map_or(String::new(), |p| {
-                format!("Beta({:.1}, {:.1}) mean {:.3}", p.alpha, p.beta, p.mean())
-            })));
+            lines.push(Line::from(
+                ws.segment_posterior(s).map_or(String::new(), |p| {
+                    format!("Beta({:.1}, {:.1}) mean {:.3}", p.alpha, p.beta, p.mean())
+                }),
+            ));
         }
         if ws.store.is_none() || series.iter().all(|x| x[k].is_empty()) {
             lines.push(Line::from("(open the dataset to see the segment)"));
@@ -440,11 +463,21 @@ fn draw_segments(
             let b = bounds(xs[0].iter().chain(&xs[1]).copied());
             lines.push(Line::from(vec![
                 Span::raw(format!("{}[{d:>2}] ", if o { "obs" } else { "act" })),
-                Span::styled(series_spark(&xs[k], b[0], b[1], w), Style::new().fg(COLORS[k])),
+                Span::styled(
+                    series_spark(&xs[k], b[0], b[1], w),
+                    Style::new().fg(COLORS[k]),
+                ),
             ]));
         }
-        let name = if k == 0 { " 1 · left " } else { " 2 · right " };
-        f.render_widget(Paragraph::new(lines).block(Block::bordered().title(name)), area);
+        let name = if k == 0 {
+            " 1 · left "
+        } else {
+            " 2 · right "
+        };
+        f.render_widget(
+            Paragraph::new(lines).block(Block::bordered().title(name)),
+            area,
+        );
     }
 }
 
@@ -543,7 +576,11 @@ impl Component for Groups {
             Line::from(format!(
                 "Dawid–Skene: {} iterations{}",
                 r.dawid_skene.iterations,
-                if r.dawid_skene.converged { ", converged" } else { ", iteration cap reached" }
+                if r.dawid_skene.converged {
+                    ", converged"
+                } else {
+                    ", iteration cap reached"
+                }
             )),
         ];
         let [top, mid, bottom] = Layout::vertical([
@@ -601,10 +638,22 @@ impl Component for Groups {
                 ],
             )
             .header(
-                Row::new(vec!["group", "kind", "votes", "ties", "compared", "agreement", "reliability"])
-                    .style(HEADER),
+                Row::new(vec![
+                    "group",
+                    "kind",
+                    "votes",
+                    "ties",
+                    "compared",
+                    "agreement",
+                    "reliability",
+                ])
+                .style(HEADER),
             )
-            .block(Block::bordered().title(" Groups (agreement with the others' majority; Dawid–Skene reliability) ")),
+            .block(
+                Block::bordered().title(
+                    " Groups (agreement with the others' majority; Dawid–Skene reliability) ",
+                ),
+            ),
             mid,
         );
         let rrows: Vec<Row> = s
@@ -643,8 +692,16 @@ impl Component for Groups {
                 ],
             )
             .header(
-                Row::new(vec!["round", "votes", "pairs", "ties", "κ", "flips/compared", "flip rate"])
-                    .style(HEADER),
+                Row::new(vec![
+                    "round",
+                    "votes",
+                    "pairs",
+                    "ties",
+                    "κ",
+                    "flips/compared",
+                    "flip rate",
+                ])
+                .style(HEADER),
             )
             .block(Block::bordered().title(" Rounds ")),
             bottom,
@@ -696,12 +753,17 @@ impl Component for Training {
                     run.dir.file_name().map_or(String::new(), |n| n.to_string_lossy().into_owned())
                 )))
                 .gauge_style(Style::new().fg(Color::Green))
-                .ratio(if of > 0 { (step as f64 / of as f64).clamp(0.0, 1.0) } else { 0.0 })
+                .ratio(if of > 0 {
+                    (step as f64 / of as f64).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                })
                 .label(label),
             head,
         );
         let [loss, ret] =
-            Layout::horizontal([Constraint::Percentage(60), Constraint::Percentage(40)]).areas(charts);
+            Layout::horizontal([Constraint::Percentage(60), Constraint::Percentage(40)])
+                .areas(charts);
         let mut names: Vec<String> = vec!["loss".into()];
         for m in &run.metrics {
             for k in m.terms.keys() {
@@ -716,7 +778,11 @@ impl Component for Training {
                 run.metrics
                     .iter()
                     .filter_map(|m| {
-                        let v = if n == "loss" { Some(m.loss) } else { m.terms.get(n).copied() };
+                        let v = if n == "loss" {
+                            Some(m.loss)
+                        } else {
+                            m.terms.get(n).copied()
+                        };
                         v.map(|v| (m.step as f64, v))
                     })
                     .collect()
@@ -745,7 +811,12 @@ impl Component for Training {
         if let Some(r0) = run.inputs.reference_return {
             rp.push((0.0, r0));
         }
-        rp.extend(run.evals.iter().enumerate().map(|(i, e)| ((i + 1) as f64, e.mean)));
+        rp.extend(
+            run.evals
+                .iter()
+                .enumerate()
+                .map(|(i, e)| ((i + 1) as f64, e.mean)),
+        );
         let refline: Vec<(f64, f64)> = run
             .inputs
             .reference_return
@@ -769,7 +840,15 @@ impl Component for Training {
                     .data(&refline),
             );
         }
-        line_chart(f, ret, " evaluation return per round ", data, xb, yb, "round");
+        line_chart(
+            f,
+            ret,
+            " evaluation return per round ",
+            data,
+            xb,
+            yb,
+            "round",
+        );
         let rows: Vec<Row> = run
             .evals
             .iter()
@@ -783,9 +862,16 @@ impl Component for Training {
             })
             .collect();
         f.render_widget(
-            Table::new(rows, [Constraint::Length(6), Constraint::Length(18), Constraint::Length(10)])
-                .header(Row::new(vec!["round", "return", "normalised"]).style(HEADER))
-                .block(Block::bordered().title(format!(
+            Table::new(
+                rows,
+                [
+                    Constraint::Length(6),
+                    Constraint::Length(18),
+                    Constraint::Length(10),
+                ],
+            )
+            .header(Row::new(vec!["round", "return", "normalised"]).style(HEADER))
+            .block(Block::bordered().title(format!(
                     " evaluations (BC reference {}) ",
                     run.inputs.reference_return.map_or("—".into(), |r| format!("{r:.1}"))
                 ))),
@@ -902,7 +988,10 @@ impl Component for Label {
             } else {
                 step_dim(&mut self.act_dim, *d, st.act_dim());
             }
-            return Some(format!("showing obs[{}], act[{}]", self.obs_dim, self.act_dim));
+            return Some(format!(
+                "showing obs[{}], act[{}]",
+                self.obs_dim, self.act_dim
+            ));
         }
         None
     }
@@ -911,4 +1000,3 @@ impl Component for Label {
         self.draw_session(f, area, ws, None, &Default::default());
     }
 }
-

@@ -51,7 +51,9 @@ pub fn draw(f: &mut Frame, app: &App) {
     let line = match &app.prompt {
         Some(p) => {
             let what = match p.kind {
-                PromptKind::Search => "filter (text, or col>x col<x col=x; enter applies, esc cancels)",
+                PromptKind::Search => {
+                    "filter (text, or col>x col<x col=x; enter applies, esc cancels)"
+                }
                 PromptKind::Export => "export rows to (.csv or .parquet)",
                 PromptKind::Report => "write a report of the selection to folder",
             };
@@ -62,7 +64,11 @@ pub fn draw(f: &mut Frame, app: &App) {
             ])
         }
         None => {
-            let busy = if app.busy { "updating posteriors… " } else { "" };
+            let busy = if app.busy {
+                "updating posteriors… "
+            } else {
+                ""
+            };
             Line::from(format!(" {busy}{}", app.status))
         }
     };

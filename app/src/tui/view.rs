@@ -47,9 +47,10 @@ fn parse_filter(f: &str, names: &[&str]) -> Result<Vec<Term>, String> {
                 } else {
                     (rest.chars().next().expect("found"), &rest[1..])
                 };
-                let c = names.iter().position(|n| *n == col).ok_or_else(|| {
-                    format!("no column `{col}`; columns: {}", names.join(", "))
-                })?;
+                let c = names
+                    .iter()
+                    .position(|n| *n == col)
+                    .ok_or_else(|| format!("no column `{col}`; columns: {}", names.join(", ")))?;
                 let x: f64 = num
                     .parse()
                     .map_err(|_| format!("`{w}`: `{num}` is not a number"))?;
@@ -100,7 +101,10 @@ impl TableView {
         self.order = if terms.is_empty() {
             (0..t.len() as u32).collect()
         } else {
-            (0..t.len()).filter(|&i| pass(i)).map(|i| i as u32).collect()
+            (0..t.len())
+                .filter(|&i| pass(i))
+                .map(|i| i as u32)
+                .collect()
         };
         self.sort_rows(t);
         self.selected = keep
@@ -268,7 +272,10 @@ mod tests {
         assert_eq!(v.current(), Some(2), "selection follows its row");
         v.filter = "y>1".into();
         let e = v.refresh(&t).unwrap_err();
-        assert!(e.contains("no column `y`") && e.contains("id, x, name"), "{e}");
+        assert!(
+            e.contains("no column `y`") && e.contains("id, x, name"),
+            "{e}"
+        );
         v.filter = "x>=0.5 x<=0.5".into();
         v.refresh(&t).unwrap();
         assert_eq!(v.order, [0]);
