@@ -348,6 +348,7 @@ fn unreadable_input_is_a_clear_error() {
     std::fs::write(&bad, "{ not json").unwrap();
     let args = uapa::tui::TuiArgs {
         inputs: vec![bad.clone()],
+        dataset: None,
         save: None,
         group: "tui".into(),
         round: None,

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use uapa_core::diagnostics::posteriors::{SegmentPosterior, TrajectoryPosterior};
 use uapa_core::diagnostics::{self, BetaPosterior, Options, Report};
 use uapa_core::follow::{self, EvalSummary, MetricsTail, RunInputs};
@@ -568,7 +568,8 @@ pub fn classify(paths: &[PathBuf]) -> Result<Inputs> {
             }
             continue;
         }
-        match inspect::detect(p).with_context(|| format!("cannot open {}", p.display()))? {
+        // The reader's error already names the file, what it expected and what to do.
+        match inspect::detect(p)? {
             Detected::D4rl | Detected::Robomimic => {
                 if let Some(old) = inp.dataset.replace(p.clone()) {
                     bail!(

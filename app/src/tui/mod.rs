@@ -46,8 +46,11 @@ Examples:
 pub struct TuiArgs {
     /// Preference sets, label files or folders, a dataset (D4RL / robomimic HDF5) and/or a
     /// run directory, in any order.
-    #[arg(required = true)]
+    #[arg(required_unless_present = "dataset")]
     pub inputs: Vec<PathBuf>,
+    /// The dataset of the labels (same as giving it among the inputs).
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
     /// Write hand labels to this preference set (default: the one preference set opened).
     #[arg(long)]
     pub save: Option<PathBuf>,
@@ -83,7 +86,8 @@ pub fn prepare(a: &TuiArgs) -> Result<App> {
         Some(p) => KeyMap::load(&p).map_err(anyhow::Error::msg)?,
         None => KeyMap::default(),
     };
-    let inputs = data::classify(&a.inputs)?;
+    let all: Vec<PathBuf> = a.inputs.iter().chain(a.dataset.iter()).cloned().collect();
+    let inputs = data::classify(&all)?;
     if inputs.labels.is_empty() && inputs.dataset.is_none() && inputs.run.is_none() {
         bail!("nothing to show: give labels, a dataset or a run directory");
     }

@@ -26,6 +26,32 @@ const SELECTED: Style = Style::new()
     .add_modifier(Modifier::BOLD);
 const HEADER: Style = Style::new().add_modifier(Modifier::BOLD).fg(Color::Yellow);
 
+/// A row, highlighted when selected.
+fn highlight(row: Row<'_>, selected: bool) -> Row<'_> {
+    if selected {
+        row.style(SELECTED)
+    } else {
+        row
+    }
+}
+
+/// A bordered table with a bold header row and fixed column widths (`0` = take the rest).
+fn titled<'a>(rows: Vec<Row<'a>>, widths: &[u16], head: &[&'a str], title: String) -> Table<'a> {
+    let widths: Vec<Constraint> = widths
+        .iter()
+        .map(|&w| {
+            if w == 0 {
+                Constraint::Min(8)
+            } else {
+                Constraint::Length(w)
+            }
+        })
+        .collect();
+    Table::new(rows, widths)
+        .header(Row::new(head.to_vec()).style(HEADER))
+        .block(Block::bordered().title(title))
+}
+
 /// Moves, sorts and jumps shared by the table screens.
 fn table_action(v: &mut TableView, a: &Action, t: &dyn Columns) -> Option<String> {
     match a {
@@ -151,11 +177,7 @@ impl Component for Trajectories {
                     Cell::from(Span::styled(spark, Style::new().fg(Color::Cyan))),
                     Cell::from(rows.text(i).to_string()),
                 ]);
-                if off + k == self.view.selected {
-                    row.style(SELECTED)
-                } else {
-                    row
-                }
+                highlight(row, off + k == self.view.selected)
             })
             .collect();
         let ci = format!("{mass}% CI");
@@ -338,11 +360,7 @@ impl Component for Pairs {
                     Cell::from(num(pr.margin[i], 2)),
                     Cell::from(Span::styled(flags.clone(), style)),
                 ]);
-                if off + k == self.view.selected {
-                    row.style(SELECTED)
-                } else {
-                    row
-                }
+                highlight(row, off + k == self.view.selected)
             })
             .collect();
         let cols: [(&str, &[usize]); 10] = [
@@ -508,18 +526,12 @@ fn draw_pair(f: &mut Frame, area: Rect, ws: &Workspace, pair: u32, dims: (usize,
         vrows.push(Row::new(vec!["(no votes yet)".to_string()]));
     }
     f.render_widget(
-        Table::new(
+        titled(
             vrows,
-            [
-                Constraint::Min(10),
-                Constraint::Length(5),
-                Constraint::Length(4),
-                Constraint::Length(4),
-                Constraint::Length(4),
-            ],
-        )
-        .header(Row::new(vec!["group", "round", "1st", "2nd", "tie"]).style(HEADER))
-        .block(Block::bordered().title(format!(" pair {pair}: votes "))),
+            &[0, 5, 4, 4, 4],
+            &["group", "round", "1st", "2nd", "tie"],
+            format!(" pair {pair}: votes "),
+        ),
         votes,
     );
     let dens: Vec<(String, _)> = [p.a, p.b]
@@ -617,28 +629,14 @@ impl Component for Groups {
                     opt(g.agreement),
                     opt(r.dawid_skene.reliability.get(g.group as usize).copied()),
                 ]);
-                if k == self.selected {
-                    row.style(SELECTED)
-                } else {
-                    row
-                }
+                highlight(row, k == self.selected)
             })
             .collect();
         f.render_widget(
-            Table::new(
+            titled(
                 rows,
-                [
-                    Constraint::Min(12),
-                    Constraint::Length(9),
-                    Constraint::Length(7),
-                    Constraint::Length(6),
-                    Constraint::Length(8),
-                    Constraint::Length(9),
-                    Constraint::Length(11),
-                ],
-            )
-            .header(
-                Row::new(vec![
+                &[0, 9, 7, 6, 8, 9, 11],
+                &[
                     "group",
                     "kind",
                     "votes",
@@ -646,13 +644,8 @@ impl Component for Groups {
                     "compared",
                     "agreement",
                     "reliability",
-                ])
-                .style(HEADER),
-            )
-            .block(
-                Block::bordered().title(
-                    " Groups (agreement with the others' majority; Dawid–Skene reliability) ",
-                ),
+                ],
+                " Groups (agreement with the others' majority; Dawid–Skene reliability) ".into(),
             ),
             mid,
         );
@@ -679,20 +672,10 @@ impl Component for Groups {
             })
             .collect();
         f.render_widget(
-            Table::new(
+            titled(
                 rrows,
-                [
-                    Constraint::Length(6),
-                    Constraint::Length(8),
-                    Constraint::Length(7),
-                    Constraint::Length(6),
-                    Constraint::Length(7),
-                    Constraint::Length(14),
-                    Constraint::Length(9),
-                ],
-            )
-            .header(
-                Row::new(vec![
+                &[6, 8, 7, 6, 7, 14, 9],
+                &[
                     "round",
                     "votes",
                     "pairs",
@@ -700,10 +683,9 @@ impl Component for Groups {
                     "κ",
                     "flips/compared",
                     "flip rate",
-                ])
-                .style(HEADER),
-            )
-            .block(Block::bordered().title(" Rounds ")),
+                ],
+                " Rounds ".into(),
+            ),
             bottom,
         );
     }
@@ -862,19 +844,17 @@ impl Component for Training {
             })
             .collect();
         f.render_widget(
-            Table::new(
+            titled(
                 rows,
-                [
-                    Constraint::Length(6),
-                    Constraint::Length(18),
-                    Constraint::Length(10),
-                ],
-            )
-            .header(Row::new(vec!["round", "return", "normalised"]).style(HEADER))
-            .block(Block::bordered().title(format!(
+                &[6, 18, 10],
+                &["round", "return", "normalised"],
+                format!(
                     " evaluations (BC reference {}) ",
-                    run.inputs.reference_return.map_or("—".into(), |r| format!("{r:.1}"))
-                ))),
+                    run.inputs
+                        .reference_return
+                        .map_or("—".into(), |r| format!("{r:.1}"))
+                ),
+            ),
             table,
         );
     }

@@ -264,7 +264,9 @@ mod tests {
         assert_eq!(v.order, [2, 0, 3, 1], "descending, NaN last");
         v.reverse(&t);
         assert_eq!(v.order, [3, 0, 2, 1], "ascending, NaN still last");
-        v.step(2);
+        // The selection stayed on row 0 through both sorts (now at position 1).
+        assert_eq!((v.selected, v.current()), (1, Some(0)));
+        v.step(1);
         assert_eq!(v.current(), Some(2));
         v.filter = "x>0.2 CROWD".into();
         v.refresh(&t).unwrap();
