@@ -358,3 +358,31 @@ fn unreadable_input_is_a_clear_error() {
     let e = format!("{:#}", uapa::tui::prepare(&args).err().expect("fails"));
     assert!(e.contains("broken.json"), "{e}");
 }
+
+#[test]
+fn save_never_overwrites_a_set_that_was_not_opened() {
+    let d = tempfile::tempdir().unwrap();
+    let (a, b) = (d.path().join("a.prefs.json"), d.path().join("b.prefs.json"));
+    set().save(&a).unwrap();
+    set().save(&b).unwrap();
+    let args = |save: &Path| uapa::tui::TuiArgs {
+        inputs: vec![a.clone()],
+        dataset: None,
+        save: Some(save.to_path_buf()),
+        group: "me".into(),
+        round: None,
+        keys: None,
+        mass: 0.95,
+    };
+    let e = format!(
+        "{:#}",
+        uapa::tui::prepare(&args(&b)).err().expect("refused")
+    );
+    assert!(
+        e.contains("b.prefs.json exists but is not among the inputs"),
+        "{e}"
+    );
+    // A new file is fine, and labelling is then enabled.
+    let app = uapa::tui::prepare(&args(&d.path().join("new.json"))).unwrap();
+    assert!(app.session.is_some());
+}

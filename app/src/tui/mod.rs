@@ -95,6 +95,15 @@ pub fn prepare(a: &TuiArgs) -> Result<App> {
         mass: a.mass,
         ..Default::default()
     };
+    if let Some(s) = &a.save {
+        // Votes replace the whole file: never overwrite a set that was not opened.
+        if s.exists() && !inputs.labels.contains(s) {
+            bail!(
+                "--save {} exists but is not among the inputs; open it too (its labels are then kept) or pick a new file",
+                s.display()
+            );
+        }
+    }
     let mut ws = data::load(&inputs, opts)?;
     // Labelling needs a preference-set file to write to.
     let save = a.save.clone().or_else(|| {
