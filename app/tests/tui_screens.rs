@@ -386,3 +386,25 @@ fn save_never_overwrites_a_set_that_was_not_opened() {
     let app = uapa::tui::prepare(&args(&d.path().join("new.json"))).unwrap();
     assert!(app.session.is_some());
 }
+
+#[test]
+fn report_of_the_filtered_pairs() {
+    let mut f = fixture();
+    let out = f._dir.path().join("report-sel");
+    let app = &mut f.app;
+    app.update(Action::Show(Screen::Pairs));
+    app.update(Action::Prompt(PromptKind::Search));
+    for c in "suspect".chars() {
+        app.update(Action::Input(c));
+    }
+    app.update(Action::Submit);
+    let chosen: Vec<u32> = app.selected_pairs();
+    assert_eq!(chosen.len(), app.pairs.view.order.len());
+    app.update(Action::Prompt(PromptKind::Report));
+    app.prompt.as_mut().unwrap().text = out.display().to_string();
+    app.update(Action::Submit);
+    assert!(app.status.starts_with("report written"), "{}", app.status);
+    assert!(out.join("index.html").exists() && out.join("report.md").exists());
+    let sub = PreferenceSet::load(&out.join("selection.prefs.json")).unwrap();
+    assert_eq!(sub.pairs.len(), chosen.len());
+}

@@ -123,7 +123,10 @@ fn tick(v: &f64) -> String {
     } else if (v - v.round()).abs() < 1e-9 {
         format!("{:.0}", v)
     } else {
-        let s = format!("{v:.3}");
+        // Four significant digits below 1, so ticks of a narrow small range (variances of
+        // 0.0027–0.0040) stay distinct; three decimals above.
+        let d = (3 - v.abs().log10().floor() as i32).clamp(3, 12) as usize;
+        let s = format!("{v:.d$}");
         s.trim_end_matches('0').trim_end_matches('.').to_string()
     }
 }
@@ -474,4 +477,22 @@ pub fn png(f: &Figure, path: &Path) -> DrawResult<()> {
     ensure()?;
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
     draw(&root, f)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tick;
+
+    #[test]
+    fn ticks_of_a_narrow_small_range_stay_distinct() {
+        // Regression: 0.0036 and 0.0037 both printed as "0.004".
+        assert_eq!(tick(&0.0036), "0.0036");
+        assert_eq!(tick(&0.0037), "0.0037");
+        assert_eq!(tick(&0.25), "0.25");
+        assert_eq!(tick(&30.5), "30.5");
+        assert_eq!(tick(&1234.5678), "1234.568");
+        assert_eq!(tick(&-0.125), "-0.125");
+        assert_eq!(tick(&40.0), "40");
+        assert_eq!(tick(&0.0), "0");
+    }
 }
