@@ -174,7 +174,14 @@ struct Fixture {
 fn fixture() -> Fixture {
     let dir = tempfile::tempdir().unwrap();
     let opts = Options::default();
-    let mut ws = Workspace::new(Some(set()), Some(Arc::new(store())), opts).unwrap();
+    let mut ws = Workspace::new(
+        Some(set()),
+        Some(Arc::new(store())),
+        // In memory only: no file (reports would read it), so the source shows `dataset`.
+        None,
+        opts,
+    )
+    .unwrap();
     ws.title = "toy.prefs.json · toy.hdf5 · run-toy".into();
     let rd = dir.path().join("run-toy");
     run_dir(&rd);
@@ -279,7 +286,7 @@ fn label_screen_votes_update_posteriors_and_file() {
     let app = &mut f.app;
     app.update(Action::Show(Screen::Label));
     insta::assert_snapshot!("label", render(app, 80, 24));
-    let pair = app.session.as_ref().unwrap().current().unwrap();
+    let pair = app.label.session.as_ref().unwrap().current().unwrap();
     let before = app.ws.pairs.p_first[pair as usize];
     key(app, KeyCode::Char('2'));
     let after = app.ws.pairs.p_first[pair as usize];
@@ -288,7 +295,7 @@ fn label_screen_votes_update_posteriors_and_file() {
         "a vote for the second segment lowers P(a≻b): {before} → {after}"
     );
     insta::assert_snapshot!("label_after_vote", render(app, 80, 24));
-    let path = app.session.as_ref().unwrap().path().to_path_buf();
+    let path = app.label.session.as_ref().unwrap().path().to_path_buf();
     let on_disk = PreferenceSet::load(&path).unwrap();
     let me = on_disk.group_id("me").unwrap();
     assert_eq!(on_disk.votes_of(pair, me, 1).unwrap().second, 1);
@@ -384,7 +391,7 @@ fn save_never_overwrites_a_set_that_was_not_opened() {
     );
     // A new file is fine, and labelling is then enabled.
     let app = uapa::tui::prepare(&args(&d.path().join("new.json"))).unwrap();
-    assert!(app.session.is_some());
+    assert!(app.label.session.is_some());
 }
 
 #[test]

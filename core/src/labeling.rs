@@ -135,11 +135,13 @@ impl LabelSession {
     /// the set. Returns the pair.
     pub fn vote(&mut self, vote: Vote) -> Result<u32, LabelError> {
         let pair = self.current().ok_or(LabelError::Finished)?;
+        // The pair's own segment order, so the vote is stored as given (never mirrored).
         let (a, b) = self.set.pair_segments(pair);
-        let before = self.set.clone();
         self.set.add_vote(a, b, self.group, self.round, vote, 1)?;
         if let Err(e) = self.set.save(&self.path) {
-            self.set = before;
+            self.set
+                .remove_vote(pair, self.group, self.round, vote, 1)
+                .expect("the vote just added");
             return Err(e.into());
         }
         self.answers.push(Answer::Voted(vote));
@@ -161,10 +163,12 @@ impl LabelSession {
         };
         let pair = self.queue[self.answers.len() - 1];
         if let Answer::Voted(v) = last {
-            let before = self.set.clone();
             self.set.remove_vote(pair, self.group, self.round, v, 1)?;
             if let Err(e) = self.set.save(&self.path) {
-                self.set = before;
+                let (a, b) = self.set.pair_segments(pair);
+                self.set
+                    .add_vote(a, b, self.group, self.round, v, 1)
+                    .expect("the vote just removed");
                 return Err(e.into());
             }
         }

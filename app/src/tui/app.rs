@@ -64,10 +64,8 @@ pub struct App {
     pub groups: Groups,
     /// Training screen.
     pub training: Training,
-    /// Label screen.
+    /// Label screen (holds the hand-labelling session, when a writable set is open).
     pub label: Label,
-    /// Hand-labelling session, when a writable preference set is open.
-    pub session: Option<LabelSession>,
     /// A background diagnostics job is running.
     pub busy: bool,
     jobs: Option<Sender<Job>>,
@@ -86,7 +84,7 @@ impl App {
             pairs: Pairs::new(&ws),
             groups: Groups::default(),
             training: Training,
-            label: Label::default(),
+            label: Label::new(session, &keys),
             ws,
             keys,
             screen,
@@ -94,7 +92,6 @@ impl App {
             prompt: None,
             status: String::new(),
             quit: false,
-            session,
             busy: false,
             jobs: None,
         }
@@ -226,7 +223,7 @@ impl App {
                 }
             }
             Action::Vote(v) => {
-                let pair = self.session.as_ref().and_then(|s| s.current());
+                let pair = self.label.session.as_ref().and_then(|s| s.current());
                 let before = pair.and_then(|p| self.ws.pairs.p_first.get(p as usize).copied());
                 if self.label_step(|s| s.vote(v).map(|p| format!("voted on pair {p}"))) {
                     if let (Some(p), Some(b)) = (pair, before) {
@@ -401,7 +398,7 @@ impl App {
         &mut self,
         f: impl FnOnce(&mut LabelSession) -> Result<String, uapa_core::labeling::LabelError>,
     ) -> bool {
-        let Some(s) = &mut self.session else {
+        let Some(s) = &mut self.label.session else {
             self.status = "labelling needs a preference set file: open one (or pass --save)".into();
             return false;
         };
@@ -428,7 +425,7 @@ impl App {
             self.status = "error: the background worker stopped".into();
             return;
         }
-        let a = run_job(job, &self.ws);
+        let a = run_job_in(job, &self.job_context());
         self.update(a);
     }
 
@@ -451,15 +448,6 @@ pub struct JobContext {
     pub store: Option<std::sync::Arc<uapa_core::TrajectoryStore>>,
     /// Its path (for reports).
     pub dataset: Option<PathBuf>,
-}
-
-fn run_job(job: Job, ws: &Workspace) -> Action {
-    let ctx = JobContext {
-        opts: ws.opts.clone(),
-        store: ws.store.clone(),
-        dataset: ws.dataset_path.clone(),
-    };
-    run_job_in(job, &ctx)
 }
 
 /// Runs one job (on the worker thread, or inline in tests).

@@ -246,8 +246,8 @@ pub const PAIR_COLUMNS: &[&str] = &[
 ];
 
 impl PairRows {
-    /// Rows from the diagnostics; `margins[p]` = (margin, contradicts) from a run, if any.
-    pub fn build(report: &Report, margins: &[Option<(f64, bool)>]) -> Self {
+    /// Rows from the diagnostics of `set`; `margins[p]` = (margin, contradicts) from a run.
+    pub fn build(report: &Report, set: &PreferenceSet, margins: &[Option<(f64, bool)>]) -> Self {
         let n = report.pairs.len();
         let mut suspect = vec![false; n];
         for s in report
@@ -263,6 +263,8 @@ impl PairRows {
         for ps in &report.pairs {
             let i = ps.pair as usize;
             rows.pair.push(ps.pair);
+            rows.a.push(set.pairs[i].a);
+            rows.b.push(set.pairs[i].b);
             rows.votes.push([ps.first, ps.second, ps.tie]);
             rows.p_first.push(ps.posterior.mean());
             rows.entropy.push(ps.entropy_bits);
@@ -281,11 +283,6 @@ impl PairRows {
             rows.flags.push(flags.join(" "));
         }
         rows
-    }
-
-    fn fill_segments(&mut self, set: &PreferenceSet) {
-        self.a = self.pair.iter().map(|&p| set.pairs[p as usize].a).collect();
-        self.b = self.pair.iter().map(|&p| set.pairs[p as usize].b).collect();
     }
 }
 
@@ -331,7 +328,7 @@ pub struct RunView {
     /// Per-round evaluations.
     pub evals: Vec<EvalSummary>,
     tail: MetricsTail,
-    rounds_seen: Option<usize>,
+    rounds_seen: Option<(usize, bool)>,
 }
 
 impl RunView {
@@ -352,15 +349,21 @@ impl RunView {
         }
         self.metrics.extend(poll.metrics);
         self.status = follow::read_status(&self.dir).or(self.status.take());
+        self.evals = follow::round_evals(&self.dir);
+        // config.toml, results.json and the round files change only when a round ends or
+        // the run finishes: read them then, not every tick.
+        let seen = (
+            self.evals.len(),
+            self.status.as_ref().is_some_and(|s| s.finished),
+        );
+        if self.rounds_seen == Some(seen) {
+            return None;
+        }
+        self.rounds_seen = Some(seen);
         if let Ok(i) = RunInputs::read(&self.dir) {
             self.inputs = i;
         }
-        self.evals = follow::round_evals(&self.dir);
-        let n = self.evals.len();
-        if self.rounds_seen == Some(n) {
-            return None;
-        }
-        self.rounds_seen = Some(n);
+        let n = seen.0;
         (0..n.max(1))
             .rev()
             .find_map(|r| follow::read_round(&self.dir, r))
@@ -403,17 +406,20 @@ pub struct Workspace {
 }
 
 impl Workspace {
-    /// A workspace over a set (and optionally a dataset), with diagnostics computed.
+    /// A workspace over a set and/or a dataset (read from `dataset_path`, which names the
+    /// trajectories' source), with diagnostics computed.
     pub fn new(
         set: Option<PreferenceSet>,
         store: Option<Arc<TrajectoryStore>>,
+        dataset_path: Option<PathBuf>,
         opts: Options,
     ) -> Result<Self> {
         let mut ws = Workspace {
             opts,
+            store,
+            dataset_path,
             ..Default::default()
         };
-        ws.store = store;
         if let (Some(set), Some(st)) = (&set, &ws.store) {
             ws.index_rows = diagnostics::posteriors::index_rows(set, st);
         }
@@ -422,7 +428,7 @@ impl Workspace {
                 let report = diagnostics::diagnose(&set, ws.store.as_deref(), &ws.opts)?;
                 ws.set_report(set, report);
             }
-            None => ws.rows = dataset_rows(ws.store.as_deref(), &ws.opts),
+            None => ws.rows = dataset_rows(ws.store.as_deref(), &ws.opts, &ws.dataset_name()),
         }
         Ok(ws)
     }
@@ -443,8 +449,7 @@ impl Workspace {
             }
         };
         self.margins.resize(set.pairs.len(), None);
-        self.pairs = PairRows::build(&report, &self.margins);
-        self.pairs.fill_segments(&set);
+        self.pairs = PairRows::build(&report, &set, &self.margins);
         self.set = Some(set);
         self.report = Some(report);
     }
@@ -459,8 +464,7 @@ impl Workspace {
             }
         }
         if let (Some(r), Some(set)) = (&self.report, &self.set) {
-            self.pairs = PairRows::build(r, &self.margins);
-            self.pairs.fill_segments(set);
+            self.pairs = PairRows::build(r, set, &self.margins);
         }
     }
 
@@ -523,7 +527,7 @@ fn voted_by(set: &PreferenceSet) -> Vec<String> {
 }
 
 /// Episodes of a dataset without labels: every trajectory at the prior.
-fn dataset_rows(store: Option<&TrajectoryStore>, opts: &Options) -> TrajRows {
+fn dataset_rows(store: Option<&TrajectoryStore>, opts: &Options, name: &str) -> TrajRows {
     let Some(st) = store else {
         return TrajRows::default();
     };
@@ -543,7 +547,7 @@ fn dataset_rows(store: Option<&TrajectoryStore>, opts: &Options) -> TrajRows {
             posterior: prior,
         })
         .collect();
-    TrajRows::from_trajectories(&ps, opts.mass, "dataset")
+    TrajRows::from_trajectories(&ps, opts.mass, name)
 }
 
 /// The files named on the command line, sorted by kind.
@@ -608,19 +612,7 @@ pub fn load(inp: &Inputs, opts: Options) -> Result<Workspace> {
         },
         None => None,
     };
-    let mut ws = Workspace {
-        dataset_path: inp.dataset.clone(),
-        ..Default::default()
-    };
-    let built = Workspace::new(set, store, opts)?;
-    ws = Workspace {
-        dataset_path: ws.dataset_path,
-        ..built
-    };
-    // Rebuild the rows now that the dataset name is known.
-    if let (Some(set), Some(report)) = (ws.set.take(), ws.report.take()) {
-        ws.set_report(set, report);
-    }
+    let mut ws = Workspace::new(set, store, inp.dataset.clone(), opts)?;
     let names: Vec<String> = inp
         .labels
         .iter()

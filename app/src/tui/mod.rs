@@ -23,7 +23,6 @@ use anyhow::{bail, Context, Result};
 use ratatui::crossterm::event::{self, Event, KeyEventKind};
 use uapa_core::diagnostics::Options;
 use uapa_core::labeling::LabelSession;
-use uapa_core::prefs::PREFSET_FORMAT;
 
 use action::Action;
 use app::{App, Job};
@@ -128,13 +127,10 @@ pub fn prepare(a: &TuiArgs) -> Result<App> {
 }
 
 fn is_prefset(p: &std::path::Path) -> bool {
-    std::fs::read(p)
-        .ok()
-        .map(|b| {
-            let head = String::from_utf8_lossy(&b[..b.len().min(4096)]).into_owned();
-            head.contains(PREFSET_FORMAT)
-        })
-        .unwrap_or(false)
+    matches!(
+        uapa_core::inspect::detect(p),
+        Ok(uapa_core::inspect::Detected::PrefSet)
+    )
 }
 
 /// Runs `uapa tui`: loads the inputs (errors are printed before the screen is taken),

@@ -35,19 +35,22 @@ fn highlight(row: Row<'_>, selected: bool) -> Row<'_> {
     }
 }
 
-/// A bordered table with a bold header row and fixed column widths (`0` = take the rest).
-fn titled<'a>(rows: Vec<Row<'a>>, widths: &[u16], head: &[&'a str], title: String) -> Table<'a> {
-    let widths: Vec<Constraint> = widths
-        .iter()
+/// Fixed column widths; `0` takes the rest (at least 6).
+fn widths(ws: &[u16]) -> Vec<Constraint> {
+    ws.iter()
         .map(|&w| {
             if w == 0 {
-                Constraint::Min(8)
+                Constraint::Min(6)
             } else {
                 Constraint::Length(w)
             }
         })
-        .collect();
-    Table::new(rows, widths)
+        .collect()
+}
+
+/// A bordered table with a bold header row and fixed column widths (`0` = take the rest).
+fn titled<'a>(rows: Vec<Row<'a>>, cols: &[u16], head: &[&'a str], title: String) -> Table<'a> {
+    Table::new(rows, widths(cols))
         .header(Row::new(head.to_vec()).style(HEADER))
         .block(Block::bordered().title(title))
 }
@@ -195,22 +198,13 @@ impl Component for Trajectories {
         ];
         let hdr = header(&cols, &self.view, rows);
         // 68 columns before the source: everything fits in 80.
-        let widths = [
-            Constraint::Length(6),
-            Constraint::Length(6),
-            Constraint::Length(6),
-            Constraint::Length(5),
-            Constraint::Length(6),
-            Constraint::Length(9),
-            Constraint::Length(6),
-            Constraint::Length(7),
-            Constraint::Length(pdf_w as u16),
-            Constraint::Min(6),
-        ];
-        let t = Table::new(body_rows, widths)
-            .header(hdr)
-            .block(Block::bordered().title(table_title(what, &self.view, rows.len())))
-            .column_spacing(1);
+        let t = Table::new(
+            body_rows,
+            widths(&[6, 6, 6, 5, 6, 9, 6, 7, pdf_w as u16, 0]),
+        )
+        .header(hdr)
+        .block(Block::bordered().title(table_title(what, &self.view, rows.len())))
+        .column_spacing(1);
         f.render_widget(t, top);
         if !detail {
             return;
@@ -376,19 +370,7 @@ impl Component for Pairs {
             ("flags", &[9]),
         ];
         // 54 columns before the flags: "flipped suspect margin✗" fits in 80.
-        let widths = [
-            Constraint::Length(6),
-            Constraint::Length(5),
-            Constraint::Length(5),
-            Constraint::Length(4),
-            Constraint::Length(4),
-            Constraint::Length(3),
-            Constraint::Length(6),
-            Constraint::Length(6),
-            Constraint::Length(6),
-            Constraint::Min(8),
-        ];
-        let t = Table::new(rows, widths)
+        let t = Table::new(rows, widths(&[6, 5, 5, 4, 4, 3, 6, 6, 6, 0]))
             .header(header(&cols, &self.view, pr))
             .block(Block::bordered().title(table_title("Pairs", &self.view, pr.len())))
             .column_spacing(1);
@@ -863,26 +845,69 @@ impl Component for Training {
 /// Hand labelling of the suggested queries.
 #[derive(Debug, Default)]
 pub struct Label {
+    /// The labelling session, when a writable preference set is open.
+    pub session: Option<uapa_core::labeling::LabelSession>,
     /// First observation dimension shown.
     pub obs_dim: usize,
     /// First action dimension shown.
     pub act_dim: usize,
     /// The last pair voted on and its P(a≻b) before the vote.
     pub last: Option<(u32, f64)>,
+    /// The key line under the query, from the bindings in force.
+    hints: String,
 }
 
 impl Label {
-    /// Draws the current query of `session`.
-    pub fn draw_session(
-        &self,
-        f: &mut Frame,
-        area: Rect,
-        ws: &Workspace,
-        session: Option<&uapa_core::labeling::LabelSession>,
+    /// The label screen over `session`, with its key line from `keys`.
+    pub fn new(
+        session: Option<uapa_core::labeling::LabelSession>,
         keys: &super::keys::KeyMap,
-    ) {
+    ) -> Self {
         use super::keys::Cmd;
-        let Some(s) = session else {
+        let k = |c: Cmd| keys.keys_of(c);
+        let hints = format!(
+            "{} left better · {} right better · {} equally good · {} skip · {} undo · {} {} {} {} change dims",
+            k(Cmd::VoteFirst),
+            k(Cmd::VoteSecond),
+            k(Cmd::VoteTie),
+            k(Cmd::Skip),
+            k(Cmd::Undo),
+            k(Cmd::ObsPrev),
+            k(Cmd::ObsNext),
+            k(Cmd::ActPrev),
+            k(Cmd::ActNext),
+        );
+        Label {
+            session,
+            hints,
+            ..Default::default()
+        }
+    }
+}
+
+impl Component for Label {
+    fn update(&mut self, a: &Action, ws: &Workspace) -> Option<String> {
+        if let Action::Voted(pair, before) = a {
+            self.last = Some((*pair, *before));
+            return None;
+        }
+        if let Action::Dim(obs, d) = a {
+            let st = ws.store.as_ref()?;
+            if *obs {
+                step_dim(&mut self.obs_dim, *d, st.obs_dim());
+            } else {
+                step_dim(&mut self.act_dim, *d, st.act_dim());
+            }
+            return Some(format!(
+                "showing obs[{}], act[{}]",
+                self.obs_dim, self.act_dim
+            ));
+        }
+        None
+    }
+
+    fn draw(&self, f: &mut Frame, area: Rect, ws: &Workspace) {
+        let Some(s) = &self.session else {
             f.render_widget(
                 Paragraph::new(
                     "Labelling writes your votes into a preference set as a new group.\n\nOpen one (`uapa tui prefs.json`), or with label files pass --save FILE.json.",
@@ -934,49 +959,14 @@ impl Label {
         };
         // Returns, posteriors and others' votes stay hidden: they would sway the vote.
         draw_segments(f, body, ws, pair, (self.obs_dim, self.act_dim), true);
-        let k = |c: Cmd| keys.keys_of(c);
         f.render_widget(
-            Paragraph::new(format!(
-                "{} left better · {} right better · {} equally good · {} skip · {} undo · {} {} {} {} change dims",
-                k(Cmd::VoteFirst),
-                k(Cmd::VoteSecond),
-                k(Cmd::VoteTie),
-                k(Cmd::Skip),
-                k(Cmd::Undo),
-                k(Cmd::ObsPrev),
-                k(Cmd::ObsNext),
-                k(Cmd::ActPrev),
-                k(Cmd::ActNext),
-            ))
-            .wrap(Wrap { trim: true })
-            .block(Block::bordered().title(format!(" query: pair {pair} ({} of the queue) ", done + skipped + 1))),
+            Paragraph::new(self.hints.as_str())
+                .wrap(Wrap { trim: true })
+                .block(Block::bordered().title(format!(
+                    " query: pair {pair} ({} of the queue) ",
+                    done + skipped + 1
+                ))),
             foot,
         );
-    }
-}
-
-impl Component for Label {
-    fn update(&mut self, a: &Action, ws: &Workspace) -> Option<String> {
-        if let Action::Voted(pair, before) = a {
-            self.last = Some((*pair, *before));
-            return None;
-        }
-        if let Action::Dim(obs, d) = a {
-            let st = ws.store.as_ref()?;
-            if *obs {
-                step_dim(&mut self.obs_dim, *d, st.obs_dim());
-            } else {
-                step_dim(&mut self.act_dim, *d, st.act_dim());
-            }
-            return Some(format!(
-                "showing obs[{}], act[{}]",
-                self.obs_dim, self.act_dim
-            ));
-        }
-        None
-    }
-
-    fn draw(&self, f: &mut Frame, area: Rect, ws: &Workspace) {
-        self.draw_session(f, area, ws, None, &Default::default());
     }
 }

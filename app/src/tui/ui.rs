@@ -44,9 +44,7 @@ pub fn draw(f: &mut Frame, app: &App) {
         Screen::Pairs => app.pairs.draw(f, body, ws),
         Screen::Groups => app.groups.draw(f, body, ws),
         Screen::Training => app.training.draw(f, body, ws),
-        Screen::Label => app
-            .label
-            .draw_session(f, body, ws, app.session.as_ref(), &app.keys),
+        Screen::Label => app.label.draw(f, body, ws),
     }
     let line = match &app.prompt {
         Some(p) => {
