@@ -10,7 +10,7 @@ UAPA_FIXTURES ?= $(abspath ../shared/fixtures)
 export UAPA_FIXTURES
 UAPA := target/debug/uapa
 
-.PHONY: all setup build demo test test-slurm lint fmt fuzz bench clean-deps help
+.PHONY: all setup build demo test test-slurm lint fmt fuzz bench rerun-viewer clean-deps help
 
 all: test
 
@@ -21,6 +21,7 @@ help:
 	@echo "make lint   - cargo fmt --check and clippy -D warnings"
 	@echo "make fuzz   - run the pickle-reader fuzz target (FUZZ_SECONDS=60)"
 	@echo "make bench  - criterion benchmarks, summarised in reports/bench.md"
+	@echo "make rerun-viewer - install the rerun viewer matching uapa's recordings"
 
 setup:
 	@./scripts/setup-deps.sh
@@ -38,6 +39,7 @@ demo: build
 # `build` makes it first.
 test: build
 	@./scripts/setup-gym-venv.sh
+	@./scripts/setup-rerun-venv.sh
 	$(CARGO) test --workspace
 
 # Just the experiment-on-Slurm test (a real single-node slurmctld + slurmd in a temp folder).
@@ -61,6 +63,11 @@ bench: setup
 	$(CARGO) bench -p uapa --bench tui
 	.deps/venv-gym/bin/python scripts/gym_speed.py target/gym-speed.json
 	@python3 scripts/bench-report.py
+
+# The rerun viewer matching the recordings' version: `.deps/venv-rerun/bin/rerun FILE.rrd`.
+rerun-viewer:
+	@./scripts/setup-rerun-venv.sh
+	@echo "open a recording with: .deps/venv-rerun/bin/rerun FILE.rrd"
 
 clean-deps:
 	rm -rf .deps

@@ -51,6 +51,8 @@ impl Bars {
             // A hidden bar (no terminal) drops `println`: print plainly then.
             Progress::Line(l) if self.bar.is_hidden() => eprintln!("{l}"),
             Progress::Line(l) => self.bar.println(l),
+            // Structured events are for recordings.
+            _ => {}
         }
     }
 }
@@ -82,10 +84,17 @@ pub fn train_cmd(a: TrainArgs) -> Result<()> {
         cfg.data.labels = a.labels;
     }
     let work = a.work.unwrap_or_else(|| a.out.join("inputs"));
+    let rec = crate::record::open(&a.record, "uapa train")?;
     let bars = Bars::new();
     let t0 = std::time::Instant::now();
-    let r = train_rounds(&cfg, &a.out, &work, a.stop_after_round, &mut |p| bars.on(p))?;
+    let r = train_rounds(&cfg, &a.out, &work, a.stop_after_round, &mut |p| {
+        if let Some(r) = &rec {
+            r.progress(&p);
+        }
+        bars.on(p)
+    })?;
     bars.bar.finish_and_clear();
+    crate::record::done(&a.record, rec);
     let Some(r) = r else {
         crate::outln!(
             "stopped; run the same command again to continue {}",
@@ -206,8 +215,15 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
         .jobs
         .unwrap_or_else(uapa_core::experiment::default_jobs)
         .max(1);
-    let rows = run_experiment_jobs(&cfg, out, jobs, &mut |p| bars.on(p))?;
+    let rec = crate::record::open(&a.record, "uapa experiment")?;
+    let rows = run_experiment_jobs(&cfg, out, jobs, &mut |p| {
+        if let Some(r) = &rec {
+            r.progress(&p);
+        }
+        bars.on(p)
+    })?;
     bars.bar.finish_and_clear();
+    crate::record::done(&a.record, rec);
     let table = std::fs::read_to_string(out.join("results.md")).unwrap_or_default();
     crate::outln!("{table}");
     crate::outln!(

@@ -115,7 +115,8 @@ Noise models (one for all groups, or one per group, comma-separated):
 
 Examples:
   uapa label hopper-medium-replay-uapa.hdf5 --groups 4 --rounds 4 --noise reversal:0.2:0.5 --seed 42 -o prefs.json
-  uapa label data.hdf5 --groups 3 --noise none,mistake:0.2,stochastic -o mixed.json")]
+  uapa label data.hdf5 --groups 3 --noise none,mistake:0.2,stochastic -o mixed.json
+  uapa label data.hdf5 -o prefs.json --rerun labels.rrd     # pairs with votes, in rerun")]
     Label(LabelArgs),
     /// Behaviour cloning of a diffusion policy (the reference policy π_ref of Algorithm 1).
     #[command(after_help = "\
@@ -130,7 +131,8 @@ built with that cargo feature).
 Examples:
   uapa bc --dataset hopper-medium-uapa.hdf5 --env hopper --out runs/hopper-bc
   uapa bc --dataset halfcheetah-medium-uapa.hdf5 --env halfcheetah --steps 20000 --out runs/hc-bc
-  uapa bc --dataset hc.hdf5 --env halfcheetah --config presets/bc-paper.toml --out runs/hc-tf")]
+  uapa bc --dataset hc.hdf5 --env halfcheetah --config presets/bc-paper.toml --out runs/hc-tf
+  uapa bc --dataset hopper.hdf5 --env hopper --eval-episodes 2 --out runs/b --rerun runs/b.rrd")]
     Bc(BcArgs),
     /// Align a policy to preferences over iterative rounds (Algorithm 1: BC reference, Beta
     /// prior, Diff-UAPA or a baseline), evaluated in MuJoCo after every round.
@@ -147,6 +149,8 @@ and results.json.
 Examples:
   uapa train --config presets/quick.toml --out runs/quick
   uapa train --config presets/demo.toml --method diff-cpl --seed 43 --out runs/cpl-43
+  uapa train --config presets/quick.toml --out runs/quick --rerun runs/quick.rrd   # then: rerun runs/quick.rrd
+  uapa train --config presets/demo.toml --out runs/demo --rerun-spawn             # live, in a viewer
   uapa train --config presets/paper.toml --dataset hopper-medium-replay-v2.hdf5 \\
       --labels crowdsource_human_labels/hopper-medium-replay-v2_human_labels --out runs/t2")]
     Train(TrainArgs),
@@ -201,7 +205,8 @@ Examples:
     /// Evaluate a trained policy in MuJoCo (receding-horizon chunks, DDIM sampling).
     #[command(after_help = "\
 Examples:
-  uapa eval runs/hopper-bc --env hopper --episodes 10 --seed 42")]
+  uapa eval runs/hopper-bc --env hopper --episodes 10 --seed 42
+  uapa eval runs/hopper-bc --env hopper --episodes 3 --rerun eval.rrd --rerun-episodes 3")]
     Eval {
         /// A run directory written by `uapa bc`.
         run: PathBuf,
@@ -214,6 +219,9 @@ Examples:
         /// Seed.
         #[arg(long, default_value_t = 42)]
         seed: u64,
+        /// Recording.
+        #[command(flatten)]
+        record: RecordArgs,
     },
 }
 
@@ -221,6 +229,9 @@ Examples:
 #[derive(Debug, clap::Args)]
 #[command(args_conflicts_with_subcommands = true)]
 pub struct ExperimentArgs {
+    /// Recording.
+    #[command(flatten)]
+    pub record: RecordArgs,
     /// Status, collect or run-cell of an existing experiment folder.
     #[command(subcommand)]
     pub action: Option<ExperimentCmd>,
@@ -262,9 +273,41 @@ pub enum ExperimentCmd {
     },
 }
 
+/// Recording options shared by `bc`, `train`, `experiment`, `eval` and `label`.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct RecordArgs {
+    /// Also write a rerun recording (.rrd) of losses, per-round distributions, rollouts and
+    /// pairs; open it with `rerun FILE` (pip install rerun-sdk==0.36.3).
+    #[arg(long, value_name = "FILE.rrd", help_heading = "Recording")]
+    pub rerun: Option<PathBuf>,
+    /// Stream the recording to a rerun viewer instead (the one running, or a new `rerun`
+    /// from PATH).
+    #[arg(long, conflicts_with = "rerun", help_heading = "Recording")]
+    pub rerun_spawn: bool,
+    /// Episodes of every evaluation to record (the first ones).
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 2,
+        help_heading = "Recording"
+    )]
+    pub rerun_episodes: usize,
+    /// Pairs to record as time series with their votes (`label`; the first ones).
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 50,
+        help_heading = "Recording"
+    )]
+    pub rerun_pairs: usize,
+}
+
 /// Arguments of `uapa train`.
 #[derive(Debug, clap::Args)]
 pub struct TrainArgs {
+    /// Recording.
+    #[command(flatten)]
+    pub record: RecordArgs,
     /// Config (TOML).
     #[arg(long, value_name = "TOML")]
     pub config: PathBuf,
@@ -297,6 +340,9 @@ pub struct TrainArgs {
 /// Arguments of `uapa bc`.
 #[derive(Debug, clap::Args)]
 pub struct BcArgs {
+    /// Recording.
+    #[command(flatten)]
+    pub record: RecordArgs,
     /// A D4RL-layout dataset.
     #[arg(long, value_name = "HDF5")]
     pub dataset: PathBuf,
@@ -411,6 +457,9 @@ Examples:
 /// Arguments of `uapa label`.
 #[derive(Debug, clap::Args)]
 pub struct LabelArgs {
+    /// Recording.
+    #[command(flatten)]
+    pub record: RecordArgs,
     /// A dataset with rewards (D4RL or robomimic layout).
     pub dataset: PathBuf,
     /// Annotator groups.

@@ -181,8 +181,13 @@ pub fn label(a: LabelArgs) -> Result<()> {
         noise,
         seed: a.seed,
     };
+    let rec = crate::record::open(&a.record, "uapa label")?;
     let (set, stats) = annotators::label(&store, &spec)?;
     set.save(&a.out)?;
+    if let Some(r) = &rec {
+        r.pairs(&set, &store);
+        r.posteriors(&set);
+    }
     let votes: u64 = stats.votes.iter().flatten().sum();
     let against: u64 = stats.against_truth.iter().flatten().sum();
     outln!(
@@ -195,5 +200,6 @@ pub fn label(a: LabelArgs) -> Result<()> {
         votes,
         100.0 * against as f64 / votes.max(1) as f64
     );
+    crate::record::done(&a.record, rec);
     Ok(())
 }

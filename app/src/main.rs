@@ -6,6 +6,7 @@ mod cli;
 mod out;
 mod diagnose;
 mod generate;
+mod record;
 mod render;
 mod train;
 
@@ -154,6 +155,7 @@ fn run(cli: Cli) -> Result<()> {
             env,
             episodes,
             seed,
-        } => train::eval(&run, &env, episodes, seed),
+            record,
+        } => train::eval(&run, &env, episodes, seed, &record),
     }
 }

@@ -7,10 +7,10 @@ use anyhow::{anyhow, bail, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use uapa_core::envs::EnvKind;
 use uapa_core::inspect::{self, Loaded};
-use uapa_core::policy::bc::{evaluate, lr_at, BcConfig, Trainer};
+use uapa_core::policy::bc::{evaluate_observed, lr_at, BcConfig, Trainer};
 use uapa_core::run::{Metric, RunDir, Status};
 
-use crate::cli::BcArgs;
+use crate::cli::{BcArgs, RecordArgs};
 
 fn env_kind(s: &str) -> Result<EnvKind> {
     EnvKind::parse(s).ok_or_else(|| anyhow!("unknown environment {s:?}: use halfcheetah or hopper"))
@@ -27,6 +27,7 @@ pub fn bc(a: BcArgs) -> Result<()> {
     }
     let cfg = bc_config(&a)?;
     uapa_core::backend::Backend::from_env()?.device()?;
+    let rec = crate::record::open(&a.record, "uapa bc")?;
     let run = RunDir::create(&a.out)?;
     let sha = store
         .provenance
@@ -68,6 +69,9 @@ pub fn bc(a: BcArgs) -> Result<()> {
         let step = trainer.step;
         let loss = trainer.step();
         bar.set_position(step as u64 + 1);
+        if let Some(r) = &rec {
+            r.bc_step(step, loss as f64, lr_at(&cfg, step));
+        }
         if !loss.is_finite() {
             bail!("training diverged: loss is {loss} at step {step}; lower --lr (the last checkpoint is in {})", stem.display());
         }
@@ -116,7 +120,13 @@ pub fn bc(a: BcArgs) -> Result<()> {
             of: cfg.steps,
             finished: false,
         })?;
-        eval_run(&run, env, a.eval_episodes, cfg.seed)?;
+        eval_run(
+            &run,
+            env,
+            a.eval_episodes,
+            cfg.seed,
+            rec.as_ref().map(|r| (r, "rollouts/bc")),
+        )?;
     }
     run.write_status(&Status {
         phase: "done".into(),
@@ -124,6 +134,7 @@ pub fn bc(a: BcArgs) -> Result<()> {
         of: cfg.steps,
         finished: true,
     })?;
+    crate::record::done(&a.record, rec);
     Ok(())
 }
 
@@ -160,9 +171,20 @@ fn bc_config(a: &BcArgs) -> Result<BcConfig> {
     Ok(cfg)
 }
 
-fn eval_run(run: &RunDir, env: EnvKind, episodes: usize, seed: u64) -> Result<()> {
+/// Evaluates the run's policy, recording the rollouts under `rec`'s path when given.
+fn eval_run(
+    run: &RunDir,
+    env: EnvKind,
+    episodes: usize,
+    seed: u64,
+    rec: Option<(&crate::record::Recorder, &str)>,
+) -> Result<()> {
     let policy = run.load_policy()?;
-    let e = evaluate(&policy, env, episodes, seed)?;
+    let e = evaluate_observed(&policy, env, episodes, seed, &mut |f| {
+        if let Some((r, base)) = rec {
+            r.frame(base, &f);
+        }
+    })?;
     let p = run.path.join("eval.json");
     uapa_core::io::write_atomic(&p, &serde_json::to_vec_pretty(&e)?)?;
     crate::outln!(
@@ -176,9 +198,19 @@ fn eval_run(run: &RunDir, env: EnvKind, episodes: usize, seed: u64) -> Result<()
 }
 
 /// `uapa eval`.
-pub fn eval(run: &Path, env: &str, episodes: usize, seed: u64) -> Result<()> {
+pub fn eval(run: &Path, env: &str, episodes: usize, seed: u64, record: &RecordArgs) -> Result<()> {
     if episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    eval_run(&RunDir::open(run)?, env_kind(env)?, episodes, seed)
+    let (run, env) = (RunDir::open(run)?, env_kind(env)?);
+    let rec = crate::record::open(record, "uapa eval")?;
+    eval_run(
+        &run,
+        env,
+        episodes,
+        seed,
+        rec.as_ref().map(|r| (r, "rollouts/eval")),
+    )?;
+    crate::record::done(record, rec);
+    Ok(())
 }

@@ -195,10 +195,17 @@ pub fn run_experiment_jobs(
                     &cell.config,
                     &dir.join("cells").join(&name),
                     &shared,
-                    &mut |p| {
-                        if let Progress::Line(l) = p {
-                            say(format!("[{name}] {l}"));
+                    &mut |p| match p {
+                        Progress::Line(l) => say(format!("[{name}] {l}")),
+                        Progress::Step { .. } | Progress::Round { .. } | Progress::Frame { .. } => {
+                            if let Ok(mut f) = progress.lock() {
+                                (*f)(Progress::Cell {
+                                    name: &name,
+                                    event: &p,
+                                });
+                            }
                         }
+                        _ => {}
                     },
                 );
                 say(format!(
@@ -367,8 +374,17 @@ fn run_cells_in_order(
                 r
             }
             None => {
-                progress(Progress::Line(format!("cell {} ({})", i + 1, cell.name())));
-                train(&cell.config, &cdir, &shared, progress)?
+                let name = cell.name();
+                progress(Progress::Line(format!("cell {} ({name})", i + 1)));
+                train(&cell.config, &cdir, &shared, &mut |p| match p {
+                    Progress::Step { .. } | Progress::Round { .. } | Progress::Frame { .. } => {
+                        progress(Progress::Cell {
+                            name: &name,
+                            event: &p,
+                        })
+                    }
+                    p => progress(p),
+                })?
             }
         };
         out.push(CellResult { cell, result });

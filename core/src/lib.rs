@@ -14,6 +14,7 @@ pub mod backend;
 pub mod config;
 pub mod datasets;
 pub mod diagnostics;
+pub mod display;
 pub mod envs;
 pub mod experiment;
 pub mod follow;
@@ -25,6 +26,8 @@ pub mod pipeline;
 pub mod policy;
 pub mod prefs;
 pub mod prior;
+#[cfg(feature = "rerun")]
+pub mod record;
 pub mod report;
 pub mod run;
 pub mod sim;

@@ -237,6 +237,39 @@ pub enum Progress<'a> {
     },
     /// A line worth printing.
     Line(String),
+    /// An alignment step finished (for recordings; progress bars use `Tick`).
+    Step {
+        /// Round.
+        round: usize,
+        /// Step over all rounds.
+        step: usize,
+        /// Its loss terms.
+        terms: &'a crate::align::train::Terms,
+        /// Its learning rate.
+        lr: f64,
+    },
+    /// A round finished and was written to the run directory.
+    Round {
+        /// Its results (advantages, margins, evaluation).
+        result: &'a RoundResult,
+        /// Step over all rounds at its end.
+        step: usize,
+    },
+    /// A state of an evaluation rollout: after round `round`, or of the reference policy
+    /// before alignment when `None`.
+    Frame {
+        /// Round.
+        round: Option<usize>,
+        /// The state.
+        frame: crate::envs::Frame<'a>,
+    },
+    /// An event of one cell of an experiment (forwarded by [`crate::experiment`]).
+    Cell {
+        /// The cell's name (its folder under `cells/`).
+        name: &'a str,
+        /// What happened in it.
+        event: &'a Progress<'a>,
+    },
 }
 
 /// The environment of a config.
@@ -541,7 +574,10 @@ pub fn train_rounds(
     run.truncate_metrics(first * cfg.align.steps)?;
     let limit = stop_after.map_or(rounds, |n| (first + n).min(rounds));
     let reference_return = if cfg.eval.episodes > 0 {
-        let e = reference.evaluate(env, cfg.eval.episodes, cfg.eval.seed)?;
+        let e =
+            reference.evaluate_observed(env, cfg.eval.episodes, cfg.eval.seed, &mut |frame| {
+                progress(Progress::Frame { round: None, frame })
+            })?;
         Some(e.mean)
     } else {
         None
@@ -580,6 +616,12 @@ pub fn train_rounds(
                         done: g + 1,
                         msg: format!("round {round} loss {:.4}", terms.total),
                     });
+                    progress(Progress::Step {
+                        round,
+                        step: g,
+                        terms,
+                        lr,
+                    });
                     if step % 5 == 0 || step + 1 == cfg.align.steps {
                         let mut t = std::collections::BTreeMap::new();
                         t.insert("mle".into(), terms.mle);
@@ -615,7 +657,15 @@ pub fn train_rounds(
                             r.round, e.mean, e.std, e.normalised
                         )));
                     }
+                    progress(Progress::Round {
+                        result: r,
+                        step: (r.round + 1) * cfg.align.steps,
+                    });
                 }
+                Event::Frame { round, frame } => progress(Progress::Frame {
+                    round: Some(round),
+                    frame,
+                }),
             }
             Ok(())
         })();

@@ -356,3 +356,42 @@ fn hopper_v2_rule_pays_the_healthy_reward_on_the_final_step() {
     assert_eq!(&v5[..n - 1], &v2[..n - 1]);
     assert_eq!(v2[n - 1] - v5[n - 1], 1.0);
 }
+
+/// The skeleton and pose recordings draw: Hopper's bodies and joints as its XML names them,
+/// and body positions from the XML's offsets by hand (rootz has ref 1.25, so the torso frame
+/// sits at (rootx, 0, rootz); with every hinge at 0 the thigh, leg and foot hang 0.2, 0.7 and
+/// (0.35 down, 0.13 forward) below their parents).
+#[test]
+fn hopper_skeleton_and_pose_follow_the_model() {
+    use uapa_core::envs::{Env, Locomotion};
+    let mut env = Locomotion::new(LocomotionConfig::new(EnvKind::Hopper)).unwrap();
+    let sk = env.skeleton().unwrap();
+    assert_eq!(sk.bodies, ["world", "torso", "thigh", "leg", "foot"]);
+    assert_eq!(sk.parents, [0, 0, 1, 2, 3]);
+    assert_eq!(
+        sk.joints,
+        [
+            "rootx",
+            "rootz",
+            "rooty",
+            "thigh_joint",
+            "leg_joint",
+            "foot_joint"
+        ]
+    );
+    env.reset_to(&[0.3, 1.1, 0.0, 0.0, 0.0, 0.0], &[0.0; 6]);
+    let pose = env.pose().unwrap();
+    assert_eq!(pose.joints, [0.3, 1.1, 0.0, 0.0, 0.0, 0.0]);
+    let want = [
+        [0.0, 0.0, 0.0],
+        [0.3, 0.0, 1.1],
+        [0.3, 0.0, 0.9],
+        [0.3, 0.0, 0.2],
+        [0.43, 0.0, -0.15],
+    ];
+    for (got, want) in pose.bodies.iter().zip(want) {
+        for d in 0..3 {
+            assert!((got[d] - want[d]).abs() < 1e-9, "{got:?} vs {want:?}");
+        }
+    }
+}

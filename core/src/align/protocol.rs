@@ -43,6 +43,13 @@ pub enum Event<'a> {
     },
     /// A round finished; `theta` is the policy after it (to checkpoint).
     Round(&'a RoundResult, &'a Reference),
+    /// A state of the evaluation rollouts after a round.
+    Frame {
+        /// Round.
+        round: usize,
+        /// The state.
+        frame: crate::envs::Frame<'a>,
+    },
 }
 
 /// Per-pair results after a round.
@@ -257,9 +264,12 @@ pub fn run_protocol_from(
             })
             .collect();
         let eval = match eval {
-            Some((env, episodes, seed)) if episodes > 0 => {
-                Some(al.policy().evaluate(env, episodes, seed)?)
-            }
+            Some((env, episodes, seed)) if episodes > 0 => Some(al.policy().evaluate_observed(
+                env,
+                episodes,
+                seed,
+                &mut |frame| on(Event::Frame { round: r, frame }),
+            )?),
             _ => None,
         };
         let res = RoundResult {

@@ -38,9 +38,22 @@ impl Reference {
         episodes: usize,
         seed: u64,
     ) -> Result<crate::policy::bc::Evaluation, crate::envs::locomotion::EnvError> {
+        self.evaluate_observed(env, episodes, seed, &mut |_| {})
+    }
+
+    /// [`Reference::evaluate`], showing every state to `on_frame`
+    /// (see [`crate::policy::bc::evaluate_observed`]).
+    pub fn evaluate_observed(
+        &self,
+        env: crate::envs::EnvKind,
+        episodes: usize,
+        seed: u64,
+        on_frame: &mut dyn FnMut(crate::envs::Frame<'_>),
+    ) -> Result<crate::policy::bc::Evaluation, crate::envs::locomotion::EnvError> {
+        use crate::policy::bc::evaluate_observed;
         match self {
-            Reference::Diffusion(p) => crate::policy::bc::evaluate(p, env, episodes, seed),
-            Reference::Gmm(p) => crate::policy::bc::evaluate(p, env, episodes, seed),
+            Reference::Diffusion(p) => evaluate_observed(p, env, episodes, seed, on_frame),
+            Reference::Gmm(p) => evaluate_observed(p, env, episodes, seed, on_frame),
         }
     }
 

@@ -17,7 +17,7 @@ use mujoco_rs::prelude::*;
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
-use super::{assets_dir, Env, EnvKind, Step};
+use super::{assets_dir, Env, EnvKind, Pose, Skeleton, Step};
 
 /// Which healthy-reward rule Hopper follows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -277,5 +277,50 @@ impl Env for Locomotion {
         let mut s = self.data.qpos().to_vec();
         s.extend_from_slice(self.data.qvel());
         s
+    }
+
+    fn skeleton(&self) -> Option<Skeleton> {
+        let m = self.data.model();
+        let name = |t, i| m.id_to_name(t, i).unwrap_or_default().to_string();
+        let nbody = m.ffi().nbody as usize;
+        let bodies = (0..nbody)
+            .map(|i| match name(MjtObjBase::mjOBJ_BODY, i) {
+                n if n.is_empty() => format!("body{i}"),
+                n => n,
+            })
+            .collect();
+        let parents = m.body_parentid().iter().map(|&p| p as usize).collect();
+        let joints = self
+            .joint_qpos()
+            .iter()
+            .map(|&(j, _)| name(MjtObjBase::mjOBJ_JOINT, j))
+            .collect();
+        Some(Skeleton {
+            bodies,
+            parents,
+            joints,
+        })
+    }
+
+    fn pose(&self) -> Option<Pose> {
+        let q = self.data.qpos();
+        Some(Pose {
+            bodies: self.data.xpos().to_vec(),
+            joints: self.joint_qpos().iter().map(|&(_, a)| q[a]).collect(),
+        })
+    }
+}
+
+impl Locomotion {
+    /// (joint id, qpos address) of every hinge and slide joint.
+    fn joint_qpos(&self) -> Vec<(usize, usize)> {
+        let m = self.data.model();
+        m.jnt_type()
+            .iter()
+            .zip(m.jnt_qposadr())
+            .enumerate()
+            .filter(|(_, (t, _))| matches!(t, MjtJoint::mjJNT_HINGE | MjtJoint::mjJNT_SLIDE))
+            .map(|(j, (_, &a))| (j, a as usize))
+            .collect()
     }
 }

@@ -34,6 +34,47 @@ pub trait Env {
     fn step(&mut self, action: &[f64]) -> Step;
     /// The simulator state to store with the data (e.g. MuJoCo qpos ++ qvel).
     fn state(&self) -> Vec<f64>;
+    /// The bodies and joints [`Env::pose`] reports on, for recordings; `None` when the
+    /// simulator has no bodies to show.
+    fn skeleton(&self) -> Option<Skeleton> {
+        None
+    }
+    /// Where the bodies are now and the joints' positions, in [`Env::skeleton`]'s order.
+    fn pose(&self) -> Option<Pose> {
+        None
+    }
+}
+
+/// The rigid bodies and joints of a simulator, named as in its model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Skeleton {
+    /// Body names (the world body included, as MuJoCo numbers them).
+    pub bodies: Vec<String>,
+    /// Parent body of each body (the world body is its own parent).
+    pub parents: Vec<usize>,
+    /// Names of the one-degree-of-freedom joints (hinges, slides).
+    pub joints: Vec<String>,
+}
+
+/// One instant of a [`Skeleton`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pose {
+    /// World position of every body frame (metres).
+    pub bodies: Vec<[f64; 3]>,
+    /// Position of every joint (radians for hinges, metres for slides).
+    pub joints: Vec<f64>,
+}
+
+/// One step of an evaluation rollout, as reported to observers (recordings).
+pub struct Frame<'a> {
+    /// Episode within the evaluation.
+    pub episode: usize,
+    /// Step within the episode (0 is the state after reset, before any action).
+    pub t: usize,
+    /// Reward of the step that led here (0 at `t = 0`).
+    pub reward: f64,
+    /// The environment after the step; ask it for [`Env::pose`] only when needed.
+    pub env: &'a dyn Env,
 }
 
 /// The locomotion tasks.

@@ -497,6 +497,18 @@ pub fn evaluate(
     episodes: usize,
     seed: u64,
 ) -> Result<Evaluation, EnvError> {
+    evaluate_observed(policy, env, episodes, seed, &mut |_| {})
+}
+
+/// [`evaluate`], showing `on_frame` every state of every episode (after reset and after each
+/// step, in step order), e.g. for recordings. The observer cannot change the rollout.
+pub fn evaluate_observed(
+    policy: &impl ChunkPolicy,
+    env: EnvKind,
+    episodes: usize,
+    seed: u64,
+    on_frame: &mut dyn FnMut(crate::envs::Frame<'_>),
+) -> Result<Evaluation, EnvError> {
     let cfg = policy.config();
     let (obs_norm, act_norm) = (policy.obs_norm(), policy.act_norm());
     let (obs_dim, act_dim) = (obs_norm.lo.len(), act_norm.lo.len());
@@ -509,6 +521,12 @@ pub fn evaluate(
         let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(k as u64));
         let o = e.reset(&mut rng);
         hist.push(vec![o; cfg.obs_steps]);
+        on_frame(crate::envs::Frame {
+            episode: k,
+            t: 0,
+            reward: 0.0,
+            env: &*e,
+        });
     }
     let mut done = vec![false; episodes];
     let mut returns = vec![0.0; episodes];
@@ -547,6 +565,12 @@ pub fn evaluate(
                     .collect();
                 let st = envs[k].step(&a);
                 returns[k] += st.reward;
+                on_frame(crate::envs::Frame {
+                    episode: k,
+                    t: t + 1,
+                    reward: st.reward,
+                    env: &envs[k],
+                });
                 hist[k].remove(0);
                 hist[k].push(st.obs);
                 if st.terminated {
