@@ -10,7 +10,7 @@ UAPA_FIXTURES ?= $(abspath ../shared/fixtures)
 export UAPA_FIXTURES
 UAPA := target/debug/uapa
 
-.PHONY: all setup build demo test test-slurm lint fmt fuzz bench rerun-viewer clean-deps help
+.PHONY: all setup build demo test test-slurm lint fmt fuzz bench notebooks rerun-viewer clean-deps help
 
 all: test
 
@@ -21,6 +21,7 @@ help:
 	@echo "make lint   - cargo fmt --check and clippy -D warnings"
 	@echo "make fuzz   - run the pickle-reader fuzz target (FUZZ_SECONDS=60)"
 	@echo "make bench  - criterion benchmarks, summarised in reports/bench.md"
+	@echo "make notebooks - execute every notebook headless (installs Jupyter and evcxr)"
 	@echo "make rerun-viewer - install the rerun viewer matching uapa's recordings"
 
 setup:
@@ -37,10 +38,14 @@ demo: build
 
 # The end-to-end tests run target/debug/uapa, which `cargo test` alone does not rebuild:
 # `build` makes it first.
+# Then every notebook, executed headless into target/notebooks-out (the committed ones are
+# left as they are; `make notebooks` refreshes those).
 test: build
 	@./scripts/setup-gym-venv.sh
 	@./scripts/setup-rerun-venv.sh
 	$(CARGO) test --workspace
+	@./scripts/setup-notebooks.sh
+	@NOTEBOOK_OUT=target/notebooks-out ./scripts/run-notebooks.sh
 
 # Just the experiment-on-Slurm test (a real single-node slurmctld + slurmd in a temp folder).
 test-slurm: build
@@ -63,6 +68,11 @@ bench: setup
 	$(CARGO) bench -p uapa --bench tui
 	.deps/venv-gym/bin/python scripts/gym_speed.py target/gym-speed.json
 	@python3 scripts/bench-report.py
+
+# Every notebook executed headless with the evcxr kernel; outputs written into the .ipynb.
+notebooks: setup
+	@./scripts/setup-notebooks.sh
+	@./scripts/run-notebooks.sh
 
 # The rerun viewer matching the recordings' version: `.deps/venv-rerun/bin/rerun FILE.rrd`.
 rerun-viewer:

@@ -61,16 +61,7 @@ impl Bars {
 pub fn train_cmd(a: TrainArgs) -> Result<()> {
     uapa_core::backend::Backend::from_env()?.device()?;
     // An experiment config works too: its grid keys are left out.
-    let text = std::fs::read_to_string(&a.config)
-        .with_context(|| format!("cannot read {}", a.config.display()))?;
-    let mut table: toml::Table =
-        toml::from_str(&text).map_err(|e| anyhow!("{}: not TOML: {e}", a.config.display()))?;
-    for k in ["methods", "seeds", "noise", "slurm"] {
-        table.remove(k);
-    }
-    let mut cfg: TrainConfig = toml::Value::Table(table)
-        .try_into()
-        .map_err(|e| anyhow!("{}: not a train config: {e}", a.config.display()))?;
+    let mut cfg = TrainConfig::from_file(&a.config)?;
     if let Some(m) = &a.method {
         cfg.align.method = m.parse().map_err(|e: String| anyhow!("--method: {e}"))?;
     }
