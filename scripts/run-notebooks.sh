@@ -20,7 +20,13 @@ if [ -n "${NOTEBOOK_OUT:-}" ]; then
 else
   where=(--inplace)
 fi
+fixtures="${UAPA_FIXTURES:-$(cd "$root/.." && pwd)/shared/fixtures}"
 for nb in "${nbs[@]}"; do
+  # Studies of the shared fixtures skip, saying why, when they are absent (as the tests do).
+  if grep -q 'UAPA_FIXTURES' "$nb" && [ ! -d "$fixtures" ]; then
+    echo "notebooks: SKIP $(basename "$nb"): fixtures folder $fixtures not found (set UAPA_FIXTURES)" >&2
+    continue
+  fi
   start=$(date +%s)
   echo "notebooks: executing $(basename "$nb")" >&2
   "$root/.deps/venv-nb/bin/jupyter" nbconvert --to notebook --execute "${where[@]}" \
