@@ -74,6 +74,14 @@ if params:
     lines += ["", "Parameters of the benchmarked ε-networks: " + ", ".join(f"`{k}` {v:,}" for k, v in params.items()) + "."]
 if extra:
     lines += ["", "gymnasium 1.4.0 + mujoco 3.17.0 (Python) on the same workload, same run:", ""] + extra
+# The float32 matrix-multiply peak (gemm_f32/n<N>_<T>t: C = A·B, 2N³ flops).
+peak = []
+for n_, m, *_ in rows:
+    if n_.startswith("gemm_f32/n"):
+        size, threads = n_.split("/")[1][1:].split("_")
+        peak.append(f"`n = {size}`, {threads[:-1]} thread(s): {2 * int(size) ** 3 / m / 1e9:.1f} GFLOP/s")
+if peak:
+    lines += ["", "float32 GEMM (the `gemm` kernel burn's CPU backend uses; 2n³ / median): " + "; ".join(peak) + "."]
 out.parent.mkdir(exist_ok=True)
 out.write_text("\n".join(lines) + "\n")
 print(out.read_text())

@@ -7,16 +7,9 @@
 #                      needs inside the kernel (MuJoCo library, one evcxr build cache)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-venv="$root/.deps/venv-nb"
-want="nbclient==0.11.0 nbconvert==7.17.2 jupyter-client==8.10.0 nbformat==5.11.1 notebook==7.6.5"
-if ! { [ -f "$venv/.stamp" ] && [ "$(cat "$venv/.stamp")" = "$want" ]; }; then
-  echo "setup: creating $venv with $want" >&2
-  rm -rf "$venv"
-  python3 -m venv "$venv"
-  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check $want
-  "$venv/bin/python" -m pip freeze > "$venv/freeze.txt"
-  echo "$want" > "$venv/.stamp"
-fi
+. "$root/scripts/venv.sh"
+ensure_venv "$root/.deps/venv-nb" nbclient==0.11.0 nbconvert==7.17.2 jupyter-client==8.10.0 \
+  nbformat==5.11.1 notebook==7.6.5
 
 evcxr_version=0.22.0
 evcxr="$root/.deps/evcxr/bin/evcxr_jupyter"
@@ -27,9 +20,10 @@ if ! { [ -x "$evcxr" ] && [ "$(cat "$root/.deps/evcxr/.stamp" 2>/dev/null)" = "$
 fi
 
 # The kernel runs notebooks from notebooks/; `:dep uapa-core = { path = "../core" }` builds the
-# crate in evcxr's own cargo project, outside this repository, so .cargo/config.toml does
-# not apply there: the kernel gets the MuJoCo settings through its environment instead.
-# One fixed EVCXR_TMPDIR lets every notebook reuse the compiled dependencies.
+# crate in evcxr's own cargo project (EVCXR_TMPDIR, excluded from the workspace). The kernel
+# gets the MuJoCo settings through its environment, so nothing depends on cargo finding this
+# repository's .cargo/config.toml from there. One fixed EVCXR_TMPDIR lets every notebook
+# reuse the compiled dependencies.
 spec="$root/.deps/jupyter/kernels/uapa-rust"
 mkdir -p "$spec" "$root/.deps/evcxr-tmp"
 mujoco="$root/.deps/mujoco/lib"

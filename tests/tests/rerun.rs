@@ -84,6 +84,25 @@ fn entities(cli: &Path, rrd: &Path) -> BTreeMap<String, usize> {
     rows
 }
 
+/// A small generated Hopper dataset in `dir`.
+fn hopper_data(dir: &Path) -> PathBuf {
+    let data = dir.join("hopper.hdf5");
+    ok(uapa(&[
+        "datasets",
+        "generate",
+        "hopper",
+        "--kind",
+        "medium",
+        "--steps",
+        "1500",
+        "--seed",
+        "42",
+        "--out",
+        data.to_str().unwrap(),
+    ]));
+    data
+}
+
 fn rows(e: &BTreeMap<String, usize>, path: &str) -> usize {
     *e.get(path)
         .unwrap_or_else(|| panic!("no entity {path}; the recording has {:?}", e.keys()))
@@ -166,12 +185,8 @@ fn train_recording_reads_back_with_the_rerun_cli() {
 fn label_recording_holds_pairs_and_posteriors() {
     let Some(cli) = rerun_cli() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("hopper.hdf5");
+    let data = hopper_data(dir.path());
     let d = data.to_str().unwrap();
-    ok(uapa(&[
-        "datasets", "generate", "hopper", "--kind", "medium", "--steps", "1500", "--seed", "42",
-        "--out", d,
-    ]));
     let rrd = dir.path().join("label.rrd");
     let prefs = dir.path().join("p.json");
     ok(uapa(&[
@@ -215,12 +230,8 @@ fn label_recording_holds_pairs_and_posteriors() {
 fn bc_and_eval_recordings() {
     let Some(cli) = rerun_cli() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("hopper.hdf5");
+    let data = hopper_data(dir.path());
     let d = data.to_str().unwrap();
-    ok(uapa(&[
-        "datasets", "generate", "hopper", "--kind", "medium", "--steps", "1500", "--seed", "42",
-        "--out", d,
-    ]));
     let run = dir.path().join("bc");
     let r = run.to_str().unwrap();
     let rrd = dir.path().join("bc.rrd");
