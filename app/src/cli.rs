@@ -116,7 +116,7 @@ Noise models (one for all groups, or one per group, comma-separated):
 Examples:
   uapa label hopper-medium-replay-uapa.hdf5 --groups 4 --rounds 4 --noise reversal:0.2:0.5 --seed 42 -o prefs.json
   uapa label data.hdf5 --groups 3 --noise none,mistake:0.2,stochastic -o mixed.json
-  uapa label data.hdf5 -o prefs.json --rerun labels.rrd     # pairs with votes, in rerun")]
+  uapa label data.hdf5 -o prefs.json --rerun labels.rrd")]
     Label(LabelArgs),
     /// Behaviour cloning of a diffusion policy (the reference policy π_ref of Algorithm 1).
     #[command(after_help = "\
@@ -149,8 +149,8 @@ and results.json.
 Examples:
   uapa train --config presets/quick.toml --out runs/quick
   uapa train --config presets/demo.toml --method diff-cpl --seed 43 --out runs/cpl-43
-  uapa train --config presets/quick.toml --out runs/quick --rerun runs/quick.rrd   # then: rerun runs/quick.rrd
-  uapa train --config presets/demo.toml --out runs/demo --rerun-spawn             # live, in a viewer
+  uapa train --config presets/quick.toml --out runs/quick --rerun runs/quick.rrd
+  uapa train --config presets/demo.toml --out runs/demo --rerun-spawn
   uapa train --config presets/paper.toml --dataset hopper-medium-replay-v2.hdf5 \\
       --labels crowdsource_human_labels/hopper-medium-replay-v2_human_labels --out runs/t2")]
     Train(TrainArgs),
