@@ -153,26 +153,21 @@ impl PreferenceSet {
     /// Segments, pairs, votes, and per group its kind, votes, pairs and tie rate.
     pub fn rendered(&self) -> Rendered {
         let rounds = self.rounds();
-        let total: u64 = self
-            .votes
-            .iter()
-            .map(|v| u64::from(v.first + v.second + v.tie))
-            .sum();
+        let total = self.tally(None).total();
         let mut rows = Vec::new();
         for (g, grp) in self.groups.iter().enumerate() {
-            let vs = self.votes.iter().filter(|v| v.group as usize == g);
-            let (mut n, mut ties, mut pairs) = (0u64, 0u64, 0usize);
-            for v in vs {
-                n += u64::from(v.first + v.second + v.tie);
-                ties += u64::from(v.tie);
-                pairs += 1;
-            }
+            let t = self.tally(Some(g as u16));
+            let n = t.total();
             rows.push(vec![
                 grp.name.clone(),
                 format!("{:?}", grp.kind).to_lowercase(),
                 n.to_string(),
-                pairs.to_string(),
-                opt((n > 0).then(|| ties as f64 / n as f64), 3),
+                self.votes
+                    .iter()
+                    .filter(|v| v.group as usize == g)
+                    .count()
+                    .to_string(),
+                opt((n > 0).then(|| t.tie as f64 / n as f64), 3),
             ]);
         }
         let t = text_table(

@@ -197,7 +197,7 @@ pub fn run_experiment_jobs(
                     &shared,
                     &mut |p| match p {
                         Progress::Line(l) => say(format!("[{name}] {l}")),
-                        Progress::Step { .. } | Progress::Round { .. } | Progress::Frame { .. } => {
+                        p if p.is_structured() => {
                             if let Ok(mut f) = progress.lock() {
                                 (*f)(Progress::Cell {
                                     name: &name,
@@ -376,14 +376,15 @@ fn run_cells_in_order(
             None => {
                 let name = cell.name();
                 progress(Progress::Line(format!("cell {} ({name})", i + 1)));
-                train(&cell.config, &cdir, &shared, &mut |p| match p {
-                    Progress::Step { .. } | Progress::Round { .. } | Progress::Frame { .. } => {
+                train(&cell.config, &cdir, &shared, &mut |p| {
+                    if p.is_structured() {
                         progress(Progress::Cell {
                             name: &name,
                             event: &p,
                         })
+                    } else {
+                        progress(p)
                     }
-                    p => progress(p),
                 })?
             }
         };

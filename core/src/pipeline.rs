@@ -289,6 +289,17 @@ pub enum Progress<'a> {
     },
 }
 
+impl Progress<'_> {
+    /// Whether this is a structured event for recordings (`Step`, `Round`, `Frame`), which an
+    /// experiment forwards inside [`Progress::Cell`].
+    pub fn is_structured(&self) -> bool {
+        matches!(
+            self,
+            Progress::Step { .. } | Progress::Round { .. } | Progress::Frame { .. }
+        )
+    }
+}
+
 /// The environment of a config.
 pub fn env_of(cfg: &TrainConfig) -> Result<EnvKind, PipelineError> {
     EnvKind::parse(&cfg.data.env).ok_or_else(|| {

@@ -91,12 +91,44 @@ pub enum RecordError {
     Viewer(String),
 }
 
+/// One recorded episode: its skeleton, entity paths (built once, not per frame) and the
+/// return so far.
+struct Track {
+    parents: Vec<usize>,
+    labels: Vec<String>,
+    bodies: String,
+    links: String,
+    joints: Vec<String>,
+    reward: String,
+    ret_path: String,
+    ret: f64,
+}
+
+impl Track {
+    fn new(path: &str, sk: Skeleton) -> Self {
+        Track {
+            parents: sk.parents,
+            labels: sk.bodies.into_iter().skip(1).collect(),
+            bodies: format!("{path}/bodies"),
+            links: format!("{path}/skeleton"),
+            joints: sk
+                .joints
+                .iter()
+                .map(|j| format!("{path}/joints/{j}"))
+                .collect(),
+            reward: format!("{path}/reward"),
+            ret_path: format!("{path}/return"),
+            ret: 0.0,
+        }
+    }
+}
+
 /// A rerun recording being written.
 pub struct Recorder {
     rec: RecordingStream,
     opts: RecordOptions,
-    skeletons: Mutex<HashMap<String, Skeleton>>,
-    returns: Mutex<HashMap<String, f64>>,
+    /// Per recorded episode (`rollouts/<who>/ep<k>`).
+    tracks: Mutex<HashMap<String, Track>>,
     dropped: AtomicUsize,
 }
 
@@ -130,8 +162,7 @@ impl Recorder {
         Ok(Recorder {
             rec,
             opts,
-            skeletons: Mutex::new(HashMap::new()),
-            returns: Mutex::new(HashMap::new()),
+            tracks: Mutex::new(HashMap::new()),
             dropped: AtomicUsize::new(0),
         })
     }
@@ -259,12 +290,10 @@ impl Recorder {
         }
         let Some(pose) = f.env.pose() else { return };
         let path = format!("{base}/ep{}", f.episode);
-        let mut skeletons = self.skeletons.lock().unwrap_or_else(|e| e.into_inner());
-        if !skeletons.contains_key(&path) {
-            let Some(s) = f.env.skeleton() else { return };
-            skeletons.insert(path.clone(), s);
-            // MuJoCo is z-up; a view-coordinates root per episode also gives every episode
-            // its own 3-D view in the viewer instead of all rollouts drawn on top of each other.
+        let mut tracks = self.tracks.lock().unwrap_or_else(|e| e.into_inner());
+        if !tracks.contains_key(&path) {
+            let Some(sk) = f.env.skeleton() else { return };
+            // MuJoCo is z-up.
             if self
                 .rec
                 .log_static(path.as_str(), &ViewCoordinates::RIGHT_HAND_Z_UP())
@@ -272,38 +301,33 @@ impl Recorder {
             {
                 self.dropped.fetch_add(1, Ordering::Relaxed);
             }
+            tracks.insert(path.clone(), Track::new(&path, sk));
         }
-        let sk = &skeletons[&path];
+        let tr = tracks.get_mut(&path).expect("inserted above");
         self.rec.set_time_sequence("frame", f.t as i64);
         let p = |i: usize| pose.bodies[i].map(|x| x as f32);
-        // Body 0 is MuJoCo's world frame: drawn as a point, linked to nothing.
+        // Body 0 is MuJoCo's world frame: neither drawn nor linked to.
         let links: Vec<Vec<[f32; 3]>> = (1..pose.bodies.len())
-            .filter(|&i| sk.parents.get(i).is_some_and(|&q| q != 0 && q != i))
-            .map(|i| vec![p(sk.parents[i]), p(i)])
+            .filter(|&i| tr.parents.get(i).is_some_and(|&q| q != 0 && q != i))
+            .map(|i| vec![p(tr.parents[i]), p(i)])
             .collect();
         self.log(
-            &format!("{path}/bodies"),
+            &tr.bodies,
             &Points3D::new((1..pose.bodies.len()).map(p))
                 .with_radii([0.04])
-                .with_labels(sk.bodies.iter().skip(1).cloned()),
+                .with_labels(tr.labels.iter().cloned()),
         );
-        self.log(
-            &format!("{path}/skeleton"),
-            &LineStrips3D::new(links).with_radii([0.02]),
-        );
-        for (name, q) in sk.joints.iter().zip(&pose.joints) {
-            self.scalar(&format!("{path}/joints/{name}"), *q);
+        self.log(&tr.links, &LineStrips3D::new(links).with_radii([0.02]));
+        for (joint, q) in tr.joints.iter().zip(&pose.joints) {
+            self.scalar(joint, *q);
         }
-        drop(skeletons);
-        let mut returns = self.returns.lock().unwrap_or_else(|e| e.into_inner());
-        let ret = returns.entry(path.clone()).or_insert(0.0);
         if f.t == 0 {
-            *ret = 0.0;
+            tr.ret = 0.0;
         } else {
-            *ret += f.reward;
-            self.scalar(&format!("{path}/reward"), f.reward);
+            tr.ret += f.reward;
+            self.scalar(&tr.reward, f.reward);
         }
-        self.scalar(&format!("{path}/return"), *ret);
+        self.scalar(&tr.ret_path, tr.ret);
     }
 
     /// The first [`RecordOptions::pairs`] pairs of a preference set as time series of both

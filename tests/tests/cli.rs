@@ -6,21 +6,12 @@ use std::process::{Command, Output};
 use uapa_core::io::d4rl;
 use uapa_core::store::{Matrix, TrajectoryStore};
 
-/// The `uapa` binary cargo built beside this test (`target/<profile>/uapa`).
+mod common;
+
+use common::repo;
+
 fn uapa() -> Command {
-    let exe = std::env::current_exe().expect("test binary path");
-    // target/<profile>/deps/cli-<hash> → target/<profile>/uapa
-    let bin = exe
-        .parent()
-        .and_then(|d| d.parent())
-        .map(|d| d.join("uapa"))
-        .expect("target dir");
-    assert!(
-        bin.exists(),
-        "{} is missing: run `cargo build -p uapa` (make test does) before these tests",
-        bin.display()
-    );
-    Command::new(bin)
+    Command::new(common::bin())
 }
 
 fn run(args: &[&str]) -> Output {
@@ -582,10 +573,6 @@ fn bc_resume_continues_a_stopped_run_exactly() {
         v["returns"].clone()
     };
     assert_eq!(eval(&a), eval(&b));
-}
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
 /// Writes `<dir>/exp.toml`: the quick preset as a 2 methods × 2 seeds grid.

@@ -5,19 +5,15 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
+mod common;
+
+use common::repo;
 
 fn uapa(args: &[&str]) -> Output {
-    let exe = std::env::current_exe().expect("test binary path");
-    let bin = exe.parent().and_then(|d| d.parent()).unwrap().join("uapa");
-    assert!(
-        bin.exists(),
-        "{} is missing: run `cargo build -p uapa`",
-        bin.display()
-    );
-    Command::new(bin).args(args).output().expect("uapa runs")
+    Command::new(common::bin())
+        .args(args)
+        .output()
+        .expect("uapa runs")
 }
 
 fn ok(o: Output) -> Output {

@@ -1,20 +1,13 @@
 //! Drives the real `uapa tui` binary in a real terminal (tmux): open → sort → select a pair
 //! → quit, reading the screen with `capture-pane` after every step.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-fn bin() -> PathBuf {
-    let exe = std::env::current_exe().expect("test binary path");
-    let bin = exe.parent().and_then(|d| d.parent()).unwrap().join("uapa");
-    assert!(
-        bin.exists(),
-        "{} is missing: run `cargo build -p uapa`",
-        bin.display()
-    );
-    bin
-}
+mod common;
+
+use common::bin;
 
 fn uapa(args: &[&str]) {
     let o = Command::new(bin()).args(args).output().expect("uapa runs");
