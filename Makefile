@@ -10,7 +10,7 @@ UAPA_FIXTURES ?= $(abspath ../shared/fixtures)
 export UAPA_FIXTURES
 UAPA := target/debug/uapa
 
-.PHONY: all setup build demo test test-slurm lint fmt fuzz bench notebooks rerun-viewer clean-deps help
+.PHONY: all setup build demo test test-slurm lint fmt fuzz bench bench-compare notebooks rerun-viewer clean-deps help
 
 all: test
 
@@ -21,6 +21,7 @@ help:
 	@echo "make lint   - cargo fmt --check and clippy -D warnings"
 	@echo "make fuzz   - run the pickle-reader fuzz target (FUZZ_SECONDS=60)"
 	@echo "make bench  - criterion benchmarks, summarised in reports/bench.md"
+	@echo "make bench-compare - uapa vs PyTorch/h5py/pandas/gymnasium, ratios in reports/bench-compare.md"
 	@echo "make notebooks - execute every notebook headless (installs Jupyter and evcxr)"
 	@echo "make rerun-viewer - install the rerun viewer matching uapa's recordings"
 
@@ -68,6 +69,14 @@ bench: setup
 	$(CARGO) bench -p uapa --bench tui
 	.deps/venv-gym/bin/python scripts/gym_speed.py target/gym-speed.json
 	@python3 scripts/bench-report.py
+
+# uapa against the Python stack on the same workloads, alternating in one run and waiting
+# for a quiet machine before each pair (installs .deps/venv-bench, ~5.6 GB: the PyPI torch
+# wheel brings its CUDA libraries). BENCH_COMPARE_ARGS="--only quick_step" and the like
+# pass through (scripts/bench-compare.py --help).
+bench-compare: setup
+	@./scripts/setup-bench-venv.sh
+	@python3 scripts/bench-compare.py $(BENCH_COMPARE_ARGS)
 
 # Every notebook executed headless with the evcxr kernel; outputs written into the .ipynb.
 notebooks: setup

@@ -64,7 +64,7 @@ lines = [
     "# uapa benchmarks",
     "",
     f"Machine: {cpu}, {os.cpu_count()} logical cores, {platform.system()} {platform.release()}; {rustc}.",
-    "Profile: `bench` (uapa crates, statrs, criterion and the burn-flex / autodiff / gemm kernels at opt-level 3; other dependencies unoptimised).",
+    "Profile: `bench` (uapa crates, burn (front end, flex backend, autodiff), gemm, macerator, the RNG crates, libm, sha2, statrs and criterion at opt-level 3; other dependencies unoptimised). `make bench-compare` sets these workloads against PyTorch, h5py, pandas and gymnasium.",
     "",
     "| benchmark | median | p10 | p90 | samples |",
     "|---|---|---|---|---|",

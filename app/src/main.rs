@@ -21,6 +21,7 @@ use uapa_core::inspect::{self, Loaded};
 use uapa_core::io::labels;
 
 fn main() -> ExitCode {
+    uapa_core::backend::keep_freed_memory();
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,7 +3,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use anyhow::{anyhow, bail, Result};
+use anyhow::{anyhow, bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use uapa_core::envs::EnvKind;
 use uapa_core::inspect::{self, Loaded};
@@ -29,11 +29,8 @@ pub fn bc(a: BcArgs) -> Result<()> {
     uapa_core::backend::Backend::from_env()?.device()?;
     let rec = crate::record::open(&a.record, "uapa bc")?;
     let run = RunDir::create(&a.out)?;
-    let sha = store
-        .provenance
-        .as_ref()
-        .and_then(|p| p.sha256.clone())
-        .unwrap_or_default();
+    let sha = uapa_core::io::sha256_file(&a.dataset)
+        .with_context(|| format!("cannot read {}", a.dataset.display()))?;
     run.write_config(&cfg, &a.dataset, &sha)?;
     run.write_status(&Status {
         phase: "train".into(),

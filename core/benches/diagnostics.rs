@@ -8,44 +8,11 @@ use uapa_core::diagnostics::agreement::fleiss_kappa;
 use uapa_core::diagnostics::pairs::{pair_stats, ByPair};
 use uapa_core::diagnostics::posteriors::segment_posteriors;
 use uapa_core::diagnostics::{diagnose, Options};
-use uapa_core::prefs::{Group, GroupKind, IndexSpace, PreferenceSet, Segment, Vote};
 
-/// `pairs` pairs over 2·pairs segments, each labelled once by each of `groups` groups with
-/// deterministic pseudo-random votes (a 64-bit LCG; no RNG crate needed).
-fn synthetic(pairs: u64, groups: u16) -> PreferenceSet {
-    let mut s = PreferenceSet::new(None, IndexSpace::Raw);
-    for g in 0..groups {
-        s.add_group(Group {
-            name: format!("g{g}"),
-            kind: GroupKind::Simulated,
-            sources: vec![],
-            note: String::new(),
-        })
-        .unwrap();
-    }
-    let mut x: u64 = 42;
-    for p in 0..pairs {
-        let a = Segment {
-            start: 2 * p * 50,
-            len: 50,
-        };
-        let b = Segment {
-            start: (2 * p + 1) * 50,
-            len: 50,
-        };
-        for g in 0..groups {
-            x = x
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            let vote = match (x >> 33) % 10 {
-                0..=5 => Vote::First,
-                6..=8 => Vote::Second,
-                _ => Vote::Tie,
-            };
-            s.add_vote(a, b, g, 0, vote, 1).unwrap();
-        }
-    }
-    s
+mod workloads;
+
+fn synthetic(pairs: u64, groups: u16) -> uapa_core::prefs::PreferenceSet {
+    workloads::vote_set(pairs, groups).0
 }
 
 fn bench(c: &mut Criterion) {

@@ -8,33 +8,8 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, Criterion};
 use gemm::Parallelism;
 
-fn matmul(n: usize, a: &[f32], b: &[f32], c: &mut [f32], par: Parallelism) {
-    // SAFETY: a, b and c are n × n, row-major (row stride n, column stride 1), and c does not
-    // alias a or b.
-    unsafe {
-        gemm::gemm(
-            n,
-            n,
-            n,
-            c.as_mut_ptr(),
-            1,
-            n as isize,
-            false,
-            a.as_ptr(),
-            1,
-            n as isize,
-            b.as_ptr(),
-            1,
-            n as isize,
-            0.0,
-            1.0,
-            false,
-            false,
-            false,
-            par,
-        );
-    }
-}
+mod workloads;
+use workloads::matmul;
 
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("gemm_f32");

@@ -46,6 +46,8 @@ fn nets() -> Vec<(&'static str, EpsNetConfig, usize)> {
 }
 
 fn bench(c: &mut Criterion) {
+    // As the `uapa` binary does.
+    uapa_core::backend::keep_freed_memory();
     let mut g = c.benchmark_group("policy");
     g.sample_size(10);
     let s = Schedule::squared_cosine(100);

@@ -4,23 +4,17 @@
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use rand::{RngExt, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use uapa_core::envs::{Env, EnvKind, Locomotion, LocomotionConfig};
+
+mod workloads;
 
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("rollout");
     g.sample_size(20);
     for kind in [EnvKind::HalfCheetah, EnvKind::Hopper] {
         let mut env = Locomotion::new(LocomotionConfig::new(kind)).unwrap();
-        let mut rng = ChaCha8Rng::seed_from_u64(42);
-        let actions: Vec<Vec<f64>> = (0..1000)
-            .map(|_| {
-                (0..env.act_dim())
-                    .map(|_| rng.random_range(-1.0..=1.0))
-                    .collect()
-            })
-            .collect();
+        let mut rng = workloads::rollout_rng();
+        let actions = workloads::random_actions(env.act_dim(), &mut rng);
         g.bench_function(format!("{}_1000_steps", kind.d4rl_name()), |b| {
             b.iter(|| {
                 env.reset(&mut rng);

@@ -112,3 +112,23 @@ pub fn device() -> Device {
 pub fn train_device() -> Device {
     device().autodiff()
 }
+
+/// Asks the C allocator to keep freed large buffers for reuse instead of returning them to
+/// the operating system. Call once at program start.
+///
+/// Every training step allocates and frees the same tensors (hundreds of KiB to a few MiB
+/// each). glibc serves each one above its mmap threshold with a fresh mapping and unmaps it
+/// on free, so every step pays a page fault per 4 KiB of every such tensor. Raising the
+/// mmap and trim thresholds to 1 GiB keeps them in the heap, where the next step reuses
+/// them: an alignment step of the quick MLP ε-net runs ~10 % faster (`make bench-compare`).
+/// The cost is that memory freed by a finished phase stays with the process. No effect
+/// off glibc.
+pub fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets allocator tuning parameters; it is called before any
+    // thread of ours allocates concurrently (program start), and a rejected value is ignored.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 30);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+    }
+}

@@ -201,7 +201,11 @@ pub fn summarise_store(
     DatasetSummary {
         format: format.to_string(),
         path: prov.map(|p| p.path.clone()).unwrap_or_default(),
-        sha256: prov.and_then(|p| p.sha256.clone()),
+        sha256: prov.and_then(|p| {
+            p.sha256
+                .clone()
+                .or_else(|| crate::io::sha256_file(&p.path).ok())
+        }),
         env,
         transitions: store.len(),
         episodes: store.episodes.len(),

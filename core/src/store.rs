@@ -102,7 +102,8 @@ pub struct Provenance {
     pub format: String,
     /// The file read.
     pub path: PathBuf,
-    /// SHA-256 of the file's bytes, hex.
+    /// SHA-256 of the file's bytes, hex, when known. The readers leave it `None` (hashing a
+    /// large file costs more than reading it); [`crate::io::sha256_file`] computes it.
     pub sha256: Option<String>,
 }
 

@@ -71,13 +71,16 @@ fn elbo_training_reaches_the_conjugate_posteriors() {
     let lost: Vec<f64> = classes.iter().map(|&c| record[c].1).collect();
     let cfg = BetaPriorConfig::new(3, 16).with_width(32).with_heads(2);
     let net = cfg.init_seeded(&burn::tensor::Device::flex(), 1);
+    // 3000 steps: at 1500 the fit was still approaching the targets (class (0, 3) at mean
+    // 0.23 vs 0.20 once burn's SIMD kernels changed the rounding); at 3000 every segment
+    // sits on its conjugate posterior to 4 decimals.
     let tc = PriorTrainConfig::new()
-        .with_steps(1500)
+        .with_steps(3000)
         .with_batch(8)
         .with_lr(1e-2);
     let (net, losses) = train_prior(net, &data, &won, &lost, &tc);
     assert!(losses.iter().all(|l| l.is_finite()));
-    assert!(losses[1400..].iter().sum::<f32>() < losses[..100].iter().sum::<f32>());
+    assert!(losses[2900..].iter().sum::<f32>() < losses[..100].iter().sum::<f32>());
     for (s, (a, b)) in predict_prior(&net, &data).into_iter().enumerate() {
         let (w, l) = record[classes[s]];
         let (ta, tb) = (1.0 + w, 1.0 + l);

@@ -280,19 +280,28 @@ impl Aligner {
                 let cond_plain = Tensor::<3>::from_data(cond.to_data(), plain);
                 // The reference sees exactly θ's noisy input, step and noise.
                 let xt_plain = q_sample(schedule, x0_plain, &t, eps.clone());
-                let ref_err = (reference.predict(xt_plain.clone(), &t, cond_plain) - eps)
-                    .powf_scalar(2.0)
-                    .sum_dim(2)
-                    .sum_dim(1)
-                    .reshape([n * w]);
-                let ref_err = Tensor::<1>::from_data(ref_err.into_data(), device);
-                let xt = Tensor::<3>::from_data(xt_plain.into_data(), device);
-                let eps = Tensor::<3>::from_data(eps_data, device);
-                let err = (theta.predict(xt, &t, cond) - eps)
-                    .powf_scalar(2.0)
-                    .sum_dim(2)
-                    .sum_dim(1)
-                    .reshape([n * w]);
+                let xt = Tensor::<3>::from_data(xt_plain.to_data(), device);
+                let eps_theta = Tensor::<3>::from_data(eps_data, device);
+                // The frozen reference's forward runs on a second thread while θ's runs
+                // here: the CPU backend runs element-wise work on the calling thread, so
+                // two independent forwards keep both cores busy. Same inputs, same numbers.
+                let (ref_err, err) = std::thread::scope(|sc| {
+                    let reference_side = sc.spawn(|| {
+                        (reference.predict(xt_plain, &t, cond_plain) - eps)
+                            .powf_scalar(2.0)
+                            .sum_dim(2)
+                            .sum_dim(1)
+                            .reshape([n * w])
+                            .into_data()
+                    });
+                    let err = (theta.predict(xt, &t, cond) - eps_theta)
+                        .powf_scalar(2.0)
+                        .sum_dim(2)
+                        .sum_dim(1)
+                        .reshape([n * w]);
+                    (reference_side.join().expect("reference forward"), err)
+                });
+                let ref_err = Tensor::<1>::from_data(ref_err, device);
                 let bc = (err.clone() * valid_t).sum() / (nv * elems);
                 let d = (err - ref_err).reshape([n, w]);
                 let scale = (self.config.alpha * schedule.len() as f64) as f32;

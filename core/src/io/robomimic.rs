@@ -190,7 +190,9 @@ pub fn read(path: &Path, opts: &ReadOptions) -> ReadResult<RobomimicData> {
         provenance: Some(Provenance {
             format: variant.as_str().into(),
             path: path.to_path_buf(),
-            sha256: super::sha256_file(path).ok(),
+            // Hashing costs more than reading (SHA-256 of a 1 M-row file: ~4× the
+            // read); whoever records provenance hashes (`io::sha256_file`).
+            sha256: None,
         }),
     };
     store.check().map_err(|detail| ReadError::Value {

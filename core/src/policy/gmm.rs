@@ -12,12 +12,13 @@ use burn::config::Config;
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
 use burn::optim::{AdamWConfig, GradientsParams};
-use burn::tensor::activation::{log_softmax, mish};
+use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
+use super::activation::mish;
 use super::bc::{lr_at, sample_batch, windows, BcConfig, Normalizer, Windows};
 use super::net::init_seeded;
 use crate::store::TrajectoryStore;

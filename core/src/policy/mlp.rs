@@ -2,10 +2,10 @@
 //! context and a sinusoidal diffusion-step embedding are concatenated and passed through
 //! `layers` hidden layers of `hidden` units with Mish activations.
 
+use super::activation::mish;
 use burn::config::Config;
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
-use burn::tensor::activation::mish;
 use burn::tensor::{Device, Tensor, TensorData};
 
 /// Settings of [`EpsMlp`].

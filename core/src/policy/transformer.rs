@@ -14,13 +14,13 @@
 //! dropout masks from its global RNG, which would make training depend on thread timing and
 //! break exact `--resume`.
 
+use super::activation::mish;
 use burn::config::Config;
 use burn::module::{Module, Param};
 use burn::nn::transformer::{
     TransformerDecoder, TransformerDecoderConfig, TransformerDecoderInput,
 };
 use burn::nn::{Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig};
-use burn::tensor::activation::mish;
 use burn::tensor::{Bool, Device, Tensor, TensorData};
 
 use super::mlp::step_embedding;
