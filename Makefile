@@ -65,7 +65,7 @@ fuzz: setup
 
 bench: setup
 	@./scripts/setup-gym-venv.sh
-	$(CARGO) bench -p uapa-core --bench diagnostics --bench rollout --bench policy --bench align --bench gemm
+	$(CARGO) bench -p uapa-core --bench diagnostics --bench rollout --bench policy --bench align --bench gemm --bench load
 	$(CARGO) bench -p uapa --bench tui
 	.deps/venv-gym/bin/python scripts/gym_speed.py target/gym-speed.json
 	@python3 scripts/bench-report.py

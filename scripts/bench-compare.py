@@ -118,14 +118,16 @@ def main():
     p.add_argument("--quiet", type=float, default=0.10, help="busy share of all CPUs that counts as quiet (default 0.10)")
     p.add_argument("--patience", type=float, default=120, help="seconds to wait for a quiet machine before a pair (default 120)")
     p.add_argument("--attempts", type=int, default=6, help="pairs tried per workload at most (default 6)")
-    p.add_argument("--only", nargs="*", help="run only these workloads")
+    p.add_argument("--only", nargs="*", help="run only these workloads, keeping the other results of the last run")
     args = p.parse_args()
     if not python.exists():
         sys.exit("bench-compare: .deps/venv-bench is missing; run scripts/setup-bench-venv.sh (make bench-compare does)")
     runner = build_runner()
     data = target / "bench-data"
     subprocess.run([runner, "--prepare", str(data)], cwd=root, check=True)
-    results = {}
+    out_json = target / "bench-compare.json"
+    # --only reruns some workloads and keeps the others' results from the last run.
+    results = json.loads(out_json.read_text()) if args.only and out_json.exists() else {}
     for name, reps, goal in WORKLOADS:
         if args.only and name not in args.only:
             continue
@@ -155,7 +157,8 @@ def main():
             log(f"{name}: no pair within the spread limit; keeping none")
         results[name] = {"pairs": kept, "discarded": discarded, "not_quiet": loud, "goal": goal,
                          "flops": (sides["uapa"].get("flops") if kept else None)}
-    out_json = target / "bench-compare.json"
+    order = [w[0] for w in WORKLOADS]
+    results = {k: results[k] for k in order if k in results}
     out_json.write_text(json.dumps(results, indent=1))
     write_report(results, args)
     log(f"wrote reports/bench-compare.md and {out_json.relative_to(root) if out_json.is_relative_to(root) else out_json}")

@@ -31,7 +31,15 @@ def quantile(xs, q):
 
 
 rows = []
-for sample in sorted(crit.glob("*/*/new/sample.json")):
+# criterion keeps results of benchmarks that no longer exist (renamed ones); a result more
+# than an hour older than the newest of its group is such a leftover and is left out.
+samples = sorted(crit.glob("*/*/new/sample.json"))
+newest = {}
+for sample in samples:
+    g = sample.parts[-4]
+    newest[g] = max(newest.get(g, 0.0), sample.stat().st_mtime)
+samples = [x for x in samples if x.stat().st_mtime > newest[x.parts[-4]] - 3600]
+for sample in samples:
     d = json.loads(sample.read_text())
     per = [t / i * 1e-9 for t, i in zip(d["times"], d["iters"])]
     group, name = sample.parts[-4], sample.parts[-3]

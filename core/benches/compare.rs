@@ -214,12 +214,16 @@ fn prepare(dir: &Path) {
 }
 
 fn main() {
-    // As the `uapa` binary does.
-    uapa_core::backend::keep_freed_memory();
     let args: Vec<String> = std::env::args()
         .skip(1)
         .filter(|a| a != "--bench")
         .collect();
+    // As the `uapa` binary does; not for loading, which a user does once per process: with
+    // freed buffers kept, every repetition after the first would reuse already-faulted
+    // memory that neither a fresh process nor h5py gets.
+    if args.first().map(String::as_str) != Some("load_1m") {
+        uapa_core::backend::keep_freed_memory();
+    }
     let flag = |name: &str| {
         args.iter()
             .position(|a| a == name)
