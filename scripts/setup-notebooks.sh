@@ -52,7 +52,8 @@ JSON
 mkdir -p "$root/.deps/.cargo"
 {
   echo "# Written by scripts/setup-notebooks.sh: per-package optimisation for evcxr builds."
-  for c in burn-flex burn-autodiff burn-backend gemm gemm-common gemm-f32 pulp statrs; do
+  for c in burn-flex burn-autodiff burn-backend gemm gemm-common gemm-f32 pulp macerator libm \
+    rand rand_core rand_chacha rand_distr sha2 statrs; do
     printf '[profile.dev.package.%s]\nopt-level = 3\n' "$c"
   done
 } > "$root/.deps/.cargo/config.toml"

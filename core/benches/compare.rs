@@ -165,16 +165,7 @@ fn job(name: &str, data: &Path) -> Result<Job, String> {
             let actions = workloads::random_actions(env.act_dim(), &mut rng);
             (
                 Box::new(move || {
-                    env.reset(&mut rng);
-                    let mut ret = 0.0;
-                    for a in &actions {
-                        let s = env.step(a);
-                        ret += s.reward;
-                        if s.terminated {
-                            env.reset(&mut rng);
-                        }
-                    }
-                    black_box(ret);
+                    black_box(workloads::rollout_1000(&mut env, &actions, &mut rng));
                 }),
                 None,
             )
@@ -186,12 +177,7 @@ fn job(name: &str, data: &Path) -> Result<Job, String> {
             } else {
                 Parallelism::Rayon(2)
             };
-            let a: Vec<f32> = (0..n * n)
-                .map(|i| ((i % 97) as f32 - 48.0) / 97.0)
-                .collect();
-            let b: Vec<f32> = (0..n * n)
-                .map(|i| ((i % 89) as f32 - 44.0) / 89.0)
-                .collect();
+            let (a, b) = workloads::gemm_operands(n);
             let mut c = vec![0.0f32; n * n];
             (
                 Box::new(move || workloads::matmul(n, &a, &b, &mut c, par)),

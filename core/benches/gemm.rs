@@ -15,12 +15,7 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("gemm_f32");
     g.sample_size(20);
     for n in [256usize, 512, 1024] {
-        let a: Vec<f32> = (0..n * n)
-            .map(|i| ((i % 97) as f32 - 48.0) / 97.0)
-            .collect();
-        let b: Vec<f32> = (0..n * n)
-            .map(|i| ((i % 89) as f32 - 44.0) / 89.0)
-            .collect();
+        let (a, b) = workloads::gemm_operands(n);
         let mut out = vec![0.0f32; n * n];
         for (threads, par) in [(1, Parallelism::None), (2, Parallelism::Rayon(2))] {
             // One level of names (`gemm_f32/n512_2t`): the report reads group/name.

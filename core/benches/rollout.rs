@@ -16,18 +16,7 @@ fn bench(c: &mut Criterion) {
         let mut rng = workloads::rollout_rng();
         let actions = workloads::random_actions(env.act_dim(), &mut rng);
         g.bench_function(format!("{}_1000_steps", kind.d4rl_name()), |b| {
-            b.iter(|| {
-                env.reset(&mut rng);
-                let mut ret = 0.0;
-                for a in &actions {
-                    let s = env.step(a);
-                    ret += s.reward;
-                    if s.terminated {
-                        env.reset(&mut rng);
-                    }
-                }
-                black_box(ret)
-            })
+            b.iter(|| black_box(workloads::rollout_1000(&mut env, &actions, &mut rng)))
         });
     }
     g.finish();

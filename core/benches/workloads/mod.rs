@@ -54,17 +54,7 @@ pub fn align_data(pairs: usize) -> (TrajectoryStore, PreferenceSet) {
     let n = 2 * pairs * SEG;
     let mut terminals = vec![false; n];
     terminals[n - 1] = true;
-    let timeouts = vec![false; n];
-    let rewards = lcg(n, 3);
-    let store = TrajectoryStore {
-        observations: Matrix::new(n, O, lcg(n * O, 1)).expect("shape"),
-        actions: Matrix::new(n, A, lcg(n * A, 2)).expect("shape"),
-        episodes: TrajectoryStore::episodes_from_flags(&terminals, &timeouts, Some(&rewards)),
-        rewards: Some(rewards),
-        terminals,
-        timeouts,
-        ..Default::default()
-    };
+    let store = store(terminals, vec![false; n], [1, 2, 3]);
     let mut set = PreferenceSet::new(None, IndexSpace::Raw);
     set.add_group(group("g")).expect("group");
     let seg = |k: usize| Segment {
@@ -166,12 +156,18 @@ pub fn vote_set(pairs: u64, groups: u16) -> (PreferenceSet, Vec<u8>) {
 
 /// A D4RL-layout store of `n` transitions (episodes of 1000 steps ending in a time-out).
 pub fn d4rl_store(n: usize) -> TrajectoryStore {
-    let terminals = vec![false; n];
-    let timeouts: Vec<bool> = (0..n).map(|i| i % 1000 == 999 || i == n - 1).collect();
-    let rewards = lcg(n, 7);
+    let timeouts = (0..n).map(|i| i % 1000 == 999 || i == n - 1).collect();
+    store(vec![false; n], timeouts, [5, 6, 7])
+}
+
+/// A store of `terminals.len()` rows with LCG observations, actions and rewards (seeds in
+/// that order) and episodes from the flags.
+fn store(terminals: Vec<bool>, timeouts: Vec<bool>, seeds: [u64; 3]) -> TrajectoryStore {
+    let n = terminals.len();
+    let rewards = lcg(n, seeds[2]);
     TrajectoryStore {
-        observations: Matrix::new(n, O, lcg(n * O, 5)).expect("shape"),
-        actions: Matrix::new(n, A, lcg(n * A, 6)).expect("shape"),
+        observations: Matrix::new(n, O, lcg(n * O, seeds[0])).expect("shape"),
+        actions: Matrix::new(n, A, lcg(n * A, seeds[1])).expect("shape"),
         episodes: TrajectoryStore::episodes_from_flags(&terminals, &timeouts, Some(&rewards)),
         rewards: Some(rewards),
         terminals,
@@ -199,6 +195,36 @@ pub fn random_actions(act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<Vec<f64>> {
     (0..1000)
         .map(|_| (0..act_dim).map(|_| rng.random_range(-1.0..=1.0)).collect())
         .collect()
+}
+
+/// One repetition of the rollout workloads: reset, then the 1000 actions, resetting when the
+/// episode terminates. Returns the summed reward.
+pub fn rollout_1000<E: uapa_core::envs::Env>(
+    env: &mut E,
+    actions: &[Vec<f64>],
+    rng: &mut ChaCha8Rng,
+) -> f64 {
+    env.reset(rng);
+    let mut ret = 0.0;
+    for a in actions {
+        let s = env.step(a);
+        ret += s.reward;
+        if s.terminated {
+            env.reset(rng);
+        }
+    }
+    ret
+}
+
+/// The n × n operands of the GEMM-peak workloads (fixed, non-trivial values).
+pub fn gemm_operands(n: usize) -> (Vec<f32>, Vec<f32>) {
+    let a = (0..n * n)
+        .map(|i| ((i % 97) as f32 - 48.0) / 97.0)
+        .collect();
+    let b = (0..n * n)
+        .map(|i| ((i % 89) as f32 - 44.0) / 89.0)
+        .collect();
+    (a, b)
 }
 
 /// A seeded RNG for the rollout workloads.
