@@ -76,10 +76,11 @@ def wait_quiet(threshold, patience):
 
 
 def build_runner():
-    log("building uapa's runner (bench profile)")
+    log("building uapa's runner (bench profile; ~8 min cold on 2 cores)")
+    # cargo's progress goes to the terminal (stderr); stdout carries the JSON messages.
     out = subprocess.run(
         ["cargo", "bench", "-p", "uapa-core", "--bench", "compare", "--no-run", "--message-format=json"],
-        cwd=root, check=True, capture_output=True, text=True,
+        cwd=root, check=True, stdout=subprocess.PIPE, text=True,
     ).stdout
     for line in out.splitlines():
         m = json.loads(line)
