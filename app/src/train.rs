@@ -3,7 +3,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{anyhow, bail, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use uapa_core::envs::EnvKind;
 use uapa_core::inspect::{self, Loaded};
@@ -29,8 +29,8 @@ pub fn bc(a: BcArgs) -> Result<()> {
     uapa_core::backend::Backend::from_env()?.device()?;
     let rec = crate::record::open(&a.record, "uapa bc")?;
     let run = RunDir::create(&a.out)?;
-    let sha = uapa_core::io::sha256_file(&a.dataset)
-        .with_context(|| format!("cannot read {}", a.dataset.display()))?;
+    // As before the readers stopped hashing: empty when the dataset is not one file.
+    let sha = uapa_core::io::sha256_file(&a.dataset).unwrap_or_default();
     run.write_config(&cfg, &a.dataset, &sha)?;
     run.write_status(&Status {
         phase: "train".into(),
