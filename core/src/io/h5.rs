@@ -153,16 +153,18 @@ fn read_floats_native(path: &Path, ds: &Dataset) -> ReadResult<Floats> {
 /// f32 values of a float dataset; f32 data are taken as they are (no f64 round trip: a
 /// 1 M-row D4RL file loads ~2× faster).
 fn read_f32(path: &Path, ds: &Dataset) -> ReadResult<Vec<f32>> {
-    if let TypeDescriptor::Float(FloatSize::U4) = descriptor(path, ds)? {
-        let mut v = large_zeroed(ds.size());
-        ds.read_into_raw(&mut v)
-            .map_err(|e| ReadError::hdf5(path, &key_of(ds), e))?;
-        return Ok(v);
+    let err = |e| ReadError::hdf5(path, &key_of(ds), e);
+    match descriptor(path, ds)? {
+        TypeDescriptor::Float(FloatSize::U4) => {
+            let mut v = large_zeroed(ds.size());
+            ds.read_into_raw(&mut v).map_err(err)?;
+            Ok(v)
+        }
+        _ => Ok(match read_floats_native(path, ds)? {
+            Floats::F32(v) => v,
+            Floats::F64(v) => v.into_iter().map(|x| x as f32).collect(),
+        }),
     }
-    Ok(match read_floats_native(path, ds)? {
-        Floats::F32(v) => v,
-        Floats::F64(v) => v.into_iter().map(|x| x as f32).collect(),
-    })
 }
 
 /// A zeroed buffer of `n` values whose pages the kernel may back with transparent huge
