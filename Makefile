@@ -10,7 +10,7 @@ UAPA_FIXTURES ?= $(abspath ../shared/fixtures)
 export UAPA_FIXTURES
 UAPA := target/debug/uapa
 
-.PHONY: all setup build demo test test-slurm lint fmt fuzz bench bench-compare notebooks rerun-viewer clean-deps help
+.PHONY: all setup setup-manip build demo test test-slurm lint fmt fuzz bench bench-compare notebooks rerun-viewer clean-deps help
 
 all: test
 
@@ -18,6 +18,7 @@ help:
 	@echo "make demo   - inspect and export the embedded default data (shared fixtures)"
 	@echo "make test   - build and run every test (cargo test --workspace)"
 	@echo "make test-slurm - only the experiment-on-a-real-Slurm test"
+	@echo "make setup-manip - the robosuite / Franka Kitchen worker virtualenv (.deps/venv-manip)"
 	@echo "make lint   - cargo fmt --check and clippy -D warnings"
 	@echo "make fuzz   - run the pickle-reader fuzz target (FUZZ_SECONDS=60)"
 	@echo "make bench  - criterion benchmarks, summarised in reports/bench.md"
@@ -44,9 +45,14 @@ demo: build
 test: build
 	@./scripts/setup-gym-venv.sh
 	@./scripts/setup-rerun-venv.sh
+	@./scripts/setup-manip-venv.sh
 	$(CARGO) test --workspace
 	@./scripts/setup-notebooks.sh
 	@NOTEBOOK_OUT=target/notebooks-out ./scripts/run-notebooks.sh
+
+# The Python environment workers' simulators (robosuite, gymnasium-robotics) in .deps/venv-manip.
+setup-manip:
+	@./scripts/setup-manip-venv.sh
 
 # Just the experiment-on-Slurm test (a real single-node slurmctld + slurmd in a temp folder).
 test-slurm: build

@@ -204,13 +204,18 @@ Examples:
     },
     /// Evaluate a trained policy in MuJoCo (receding-horizon chunks, DDIM sampling).
     #[command(after_help = "\
+Manipulation tasks (lift, can, square, transport, kitchen) run in Python workers (one per
+episode, in parallel; `make setup-manip`); an episode ends at its first success and the
+success rate is reported (Franka Kitchen also p1–p4: episodes with ≥ k sub-tasks done).
+
 Examples:
   uapa eval runs/hopper-bc --env hopper --episodes 10 --seed 42
+  uapa eval runs/lift-bc --env lift --episodes 10
   uapa eval runs/hopper-bc --env hopper --episodes 3 --rerun eval.rrd --rerun-episodes 3")]
     Eval {
         /// A run directory written by `uapa bc`.
         run: PathBuf,
-        /// halfcheetah or hopper.
+        /// halfcheetah, hopper, lift, can, square, transport or kitchen.
         #[arg(long)]
         env: String,
         /// Episodes.
@@ -343,10 +348,11 @@ pub struct BcArgs {
     /// Recording.
     #[command(flatten)]
     pub record: RecordArgs,
-    /// A D4RL-layout dataset.
+    /// A dataset: D4RL layout, or robomimic (e.g. from `uapa datasets generate lift`).
     #[arg(long, value_name = "HDF5")]
     pub dataset: PathBuf,
-    /// The environment the data comes from (for evaluation): halfcheetah or hopper.
+    /// The environment the data comes from (for evaluation): halfcheetah, hopper, lift, can,
+    /// square, transport or kitchen.
     #[arg(long)]
     pub env: String,
     /// Run directory to write.
@@ -418,17 +424,27 @@ Examples:
 /// `uapa datasets …`.
 #[derive(Debug, Subcommand)]
 pub enum DatasetsCmd {
-    /// Generate a D4RL-layout dataset (random, medium, medium-replay, expert, medium-expert).
+    /// Generate a dataset: D4RL layout for locomotion (random, medium, medium-replay, expert,
+    /// medium-expert), robomimic layout for manipulation (scripted).
     #[command(after_help = "\
-Behaviour policies default to datasets/policies/<env>.json (committed, made by `uapa policies
-train`). The quick preset collects 5 000 transitions; the D4RL size is 1 000 000 (200 000
-for medium-replay), set with --steps.
+Locomotion: behaviour policies default to datasets/policies/<env>.json (committed, made by
+`uapa policies train`). The quick preset collects 5 000 transitions; the D4RL size is
+1 000 000 (200 000 for medium-replay), set with --steps.
+
+Manipulation (lift; --kind scripted): a phase-based scripted expert runs in robosuite
+workers (.deps/venv-manip, `make setup-manip`) with Gaussian noise on its translation
+actions at each --noise level (equal shares of --steps), so the demonstrations are of graded
+quality; they end at their first success, as robomimic's do. Written as a robomimic dataset
+(obs/, next_obs/, states, train/valid masks, env_args). robosuite steps at ~150 steps/s per
+worker here: 20 000 transitions take ~1 min with 2 workers.
 
 Examples:
   uapa datasets generate hopper --kind medium-replay --seed 42 --out hopper-medium-replay-uapa.hdf5
-  uapa datasets generate halfcheetah --kind random --steps 1000000 --out halfcheetah-random-uapa.hdf5")]
+  uapa datasets generate halfcheetah --kind random --steps 1000000 --out halfcheetah-random-uapa.hdf5
+  uapa datasets generate lift --kind scripted --steps 20000 --out lift-scripted.hdf5
+  uapa datasets generate lift --kind scripted --noise 0,0.5 --batch 4 --out lift-two-levels.hdf5")]
     Generate {
-        /// halfcheetah or hopper.
+        /// halfcheetah, hopper or lift.
         env: String,
         /// Dataset kind.
         #[arg(long, default_value = "medium")]
@@ -445,9 +461,12 @@ Examples:
         /// Seed.
         #[arg(long, default_value_t = 42)]
         seed: u64,
-        /// Environments stepped in lockstep.
-        #[arg(long, default_value_t = 8)]
-        batch: usize,
+        /// Environments stepped in lockstep (manipulation: worker processes; default 2).
+        #[arg(long)]
+        batch: Option<usize>,
+        /// Scripted kind only: noise levels on the expert's translation actions.
+        #[arg(long, value_delimiter = ',', default_values_t = uapa_core::demos::NOISE_LEVELS)]
+        noise: Vec<f64>,
         /// Output HDF5 file.
         #[arg(long, value_name = "FILE")]
         out: PathBuf,

@@ -14,7 +14,7 @@ use uapa_core::inspect::{self, Loaded};
 use crate::cli::{DatasetsCmd, LabelArgs, PoliciesCmd};
 
 fn env_kind(s: &str) -> Result<EnvKind> {
-    EnvKind::parse(s).ok_or_else(|| anyhow!("unknown environment {s:?}: use halfcheetah or hopper"))
+    EnvKind::parse(s).ok_or_else(|| anyhow!("unknown environment {s:?}: use {}", EnvKind::NAMES))
 }
 
 fn bar(len: u64, what: &str) -> ProgressBar {
@@ -95,9 +95,23 @@ pub fn datasets(cmd: DatasetsCmd) -> Result<()> {
         episodes,
         seed,
         batch,
+        noise,
         out,
     } = cmd;
     let env = env_kind(&env)?;
+    if env.is_manipulation() || kind == "scripted" {
+        return scripted(
+            env,
+            &kind,
+            steps,
+            episodes,
+            seed,
+            batch.unwrap_or(2),
+            noise,
+            &out,
+        );
+    }
+    let batch = batch.unwrap_or(8);
     let kind = DatasetKind::parse(&kind).ok_or_else(|| {
         anyhow!("unknown kind {kind:?}: use random, medium, medium-replay, expert or medium-expert")
     })?;
@@ -156,8 +170,68 @@ pub fn datasets(cmd: DatasetsCmd) -> Result<()> {
         m,
         sd,
         env.normalised_score(m),
-        100.0 * sd / (env.d4rl_reference().1 - env.d4rl_reference().0)
+        env.d4rl_reference()
+            .map_or(f64::NAN, |(lo, hi)| 100.0 * sd / (hi - lo))
     );
+    Ok(())
+}
+
+/// `uapa datasets generate lift --kind scripted`.
+#[allow(clippy::too_many_arguments)]
+fn scripted(
+    env: EnvKind,
+    kind: &str,
+    steps: usize,
+    episodes: Option<usize>,
+    seed: u64,
+    workers: usize,
+    noise: Vec<f64>,
+    out: &std::path::Path,
+) -> Result<()> {
+    if kind != "scripted" {
+        bail!(
+            "{} data come from a scripted expert: use --kind scripted (got {kind:?})",
+            env.d4rl_name()
+        );
+    }
+    if !env.is_manipulation() {
+        bail!("--kind scripted is for manipulation tasks (lift); locomotion uses random, medium, medium-replay, expert or medium-expert");
+    }
+    if episodes.is_some() {
+        bail!("--episodes is not supported with --kind scripted: set --steps (transitions)");
+    }
+    if steps == 0 {
+        bail!("--steps must be at least 1");
+    }
+    if let Some(bad) = noise.iter().find(|n| !n.is_finite() || **n < 0.0) {
+        bail!("--noise levels must be finite and ≥ 0 (got {bad})");
+    }
+    let b = bar(steps as u64, "demos");
+    let demos = uapa_core::demos::generate(
+        &uapa_core::demos::ScriptedSpec {
+            env,
+            steps,
+            noise,
+            seed,
+            workers,
+            horizon: None,
+        },
+        &mut |n| b.set_position(n as u64),
+    )?;
+    b.finish_and_clear();
+    uapa_core::demos::write(out, &demos)?;
+    outln!(
+        "{}: {} transitions, {} demonstrations (robomimic dataset)",
+        out.display(),
+        demos.store.len(),
+        demos.store.episodes.len()
+    );
+    for (sigma, n, ok) in &demos.levels {
+        outln!(
+            "  noise {sigma:<4}: {n:>4} demos, {ok:>4} successful ({:.0} %)",
+            100.0 * *ok as f64 / (*n).max(1) as f64
+        );
+    }
     Ok(())
 }
 

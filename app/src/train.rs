@@ -13,7 +13,7 @@ use uapa_core::run::{Metric, RunDir, Status};
 use crate::cli::{BcArgs, RecordArgs};
 
 fn env_kind(s: &str) -> Result<EnvKind> {
-    EnvKind::parse(s).ok_or_else(|| anyhow!("unknown environment {s:?}: use halfcheetah or hopper"))
+    EnvKind::parse(s).ok_or_else(|| anyhow!("unknown environment {s:?}: use {}", EnvKind::NAMES))
 }
 
 /// `uapa bc`.
@@ -184,14 +184,36 @@ fn eval_run(
     })?;
     let p = run.path.join("eval.json");
     uapa_core::io::write_atomic(&p, &serde_json::to_vec_pretty(&e)?)?;
-    crate::outln!(
-        "{} episodes: return {:.1} ± {:.1} (D4RL normalised {:.1})",
-        episodes,
-        e.mean,
-        e.std,
-        e.normalised
-    );
+    match e.success {
+        Some(sr) => crate::outln!(
+            "{} episodes: success {:.0} % ({} of {}); return {:.1} ± {:.1}{}",
+            episodes,
+            100.0 * sr,
+            e.tasks_done.iter().filter(|&&d| Some(d) >= e.tasks).count(),
+            episodes,
+            e.mean,
+            e.std,
+            kitchen_levels(&e)
+        ),
+        None => crate::outln!(
+            "{} episodes: return {:.1} ± {:.1} (D4RL normalised {:.1})",
+            episodes,
+            e.mean,
+            e.std,
+            e.normalised
+        ),
+    }
     Ok(())
+}
+
+/// `; p1 0.80; p2 …` for tasks with several sub-tasks (Franka Kitchen's p1–p4).
+fn kitchen_levels(e: &uapa_core::policy::bc::Evaluation) -> String {
+    match e.tasks {
+        Some(n) if n > 1 => (1..=n)
+            .map(|k| format!("; p{k} {:.2}", e.at_least(k).unwrap_or(0.0)))
+            .collect(),
+        _ => String::new(),
+    }
 }
 
 /// `uapa eval`.

@@ -109,13 +109,15 @@ impl PolicySet {
     }
 
     /// The committed behaviour policies of `env` (`datasets/policies/<env>.json`), built
-    /// into the library so generation works from any directory.
-    pub fn embedded(env: EnvKind) -> Self {
+    /// into the library so generation works from any directory; `None` for the
+    /// manipulation tasks, whose data come from scripted experts ([`crate::envs::scripted`]).
+    pub fn embedded(env: EnvKind) -> Option<Self> {
         let text = match env {
             EnvKind::HalfCheetah => include_str!("../../datasets/policies/halfcheetah.json"),
             EnvKind::Hopper => include_str!("../../datasets/policies/hopper.json"),
+            _ => return None,
         };
-        serde_json::from_str(text).expect("the committed policy files parse")
+        Some(serde_json::from_str(text).expect("the committed policy files parse"))
     }
 
     /// Reads a set written by [`PolicySet::save`].
@@ -416,16 +418,18 @@ pub fn write_d4rl(
     store: &TrajectoryStore,
     env: EnvKind,
 ) -> crate::io::ReadResult<()> {
+    // Manipulation states are robosuite's flattened MjSimState (time, qpos, qvel): kept whole.
     let nq = match env {
-        EnvKind::HalfCheetah => 9,
-        EnvKind::Hopper => 6,
+        EnvKind::HalfCheetah => Some(9),
+        EnvKind::Hopper => Some(6),
+        _ => None,
     };
     crate::io::d4rl::write(
         path,
         store,
         &crate::io::d4rl::WriteOptions {
             next_observations: true,
-            qpos_dim: Some(nq),
+            qpos_dim: nq,
             ..Default::default()
         },
     )

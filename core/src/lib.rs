@@ -13,6 +13,7 @@ pub mod annotators;
 pub mod backend;
 pub mod config;
 pub mod datasets;
+pub mod demos;
 pub mod diagnostics;
 pub mod display;
 pub mod envs;

@@ -334,7 +334,7 @@ pub fn dataset(
                 })?;
                 let policies = match kind {
                     DatasetKind::Random => None,
-                    _ => Some(PolicySet::embedded(env)),
+                    _ => PolicySet::embedded(env),
                 };
                 let spec = GenerateSpec {
                     env,

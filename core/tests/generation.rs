@@ -334,7 +334,7 @@ fn stochastic_myopic_and_skip_teachers() {
 
 #[test]
 fn hopper_v2_rule_pays_the_healthy_reward_on_the_final_step() {
-    use uapa_core::envs::{Env, HopperRule, Locomotion};
+    use uapa_core::envs::{HopperRule, Locomotion};
     let run = |rule| {
         let mut cfg = LocomotionConfig::new(EnvKind::Hopper);
         cfg.hopper_rule = rule;

@@ -199,8 +199,8 @@ pub fn random_actions(act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<Vec<f64>> {
 
 /// One repetition of the rollout workloads: reset, then the 1000 actions, resetting when the
 /// episode terminates. Returns the summed reward.
-pub fn rollout_1000<E: uapa_core::envs::Env>(
-    env: &mut E,
+pub fn rollout_1000(
+    env: &mut uapa_core::envs::Locomotion,
     actions: &[Vec<f64>],
     rng: &mut ChaCha8Rng,
 ) -> f64 {

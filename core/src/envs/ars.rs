@@ -126,7 +126,7 @@ impl ArsConfig {
     pub fn new(env: EnvKind, iterations: usize, seed: u64) -> Self {
         let (directions, top, step_size, noise) = match env {
             EnvKind::HalfCheetah => (16, 8, 0.02, 0.03),
-            EnvKind::Hopper => (8, 4, 0.01, 0.025),
+            _ => (8, 4, 0.01, 0.025),
         };
         ArsConfig {
             env,

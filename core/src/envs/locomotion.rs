@@ -54,18 +54,7 @@ impl LocomotionConfig {
     }
 }
 
-/// Why an environment could not be made.
-#[derive(Debug, thiserror::Error)]
-pub enum EnvError {
-    /// The model file is missing (set-up has not run) or does not compile.
-    #[error("cannot load {path}: {reason}. Run `make` (it fetches gymnasium's model files) or set UAPA_ASSETS")]
-    Model {
-        /// The XML path.
-        path: String,
-        /// MuJoCo's message.
-        reason: String,
-    },
-}
+pub use super::EnvError;
 
 static LOG_HOOK: Once = Once::new();
 static MUJOCO_MESSAGES: Mutex<Vec<String>> = Mutex::new(Vec::new());
@@ -115,7 +104,13 @@ impl Locomotion {
     /// Loads the task's model from [`assets_dir`].
     pub fn new(cfg: LocomotionConfig) -> Result<Self, EnvError> {
         install_log_hook();
-        let path = assets_dir().join(cfg.kind.xml_file());
+        let Some(xml) = cfg.kind.xml_file() else {
+            return Err(EnvError::Unsupported(format!(
+                "{} is not a locomotion task (it runs in a Python worker)",
+                cfg.kind.d4rl_name()
+            )));
+        };
+        let path = assets_dir().join(xml);
         let model = MjModel::from_xml(&path).map_err(|e| EnvError::Model {
             path: path.display().to_string(),
             reason: e.to_string(),
@@ -123,7 +118,7 @@ impl Locomotion {
         let model = Arc::new(model);
         let frame_skip = match cfg.kind {
             EnvKind::HalfCheetah => 5,
-            EnvKind::Hopper => 4,
+            _ => 4,
         };
         // Python: `self.model.opt.timestep * self.frame_skip`.
         let dt = model.opt().timestep * frame_skip as f64;
@@ -178,7 +173,7 @@ impl Locomotion {
         o.extend_from_slice(&q[1..]);
         match self.cfg.kind {
             EnvKind::HalfCheetah => o.extend_from_slice(v),
-            EnvKind::Hopper => o.extend(v.iter().map(|x| x.clamp(-10.0, 10.0))),
+            _ => o.extend(v.iter().map(|x| x.clamp(-10.0, 10.0))),
         }
         o
     }
@@ -196,23 +191,13 @@ impl Locomotion {
     }
 }
 
-impl Env for Locomotion {
-    fn obs_dim(&self) -> usize {
-        self.init_qpos.len() - 1 + self.init_qvel.len()
-    }
-
-    fn act_dim(&self) -> usize {
-        self.nu
-    }
-
-    fn max_episode_steps(&self) -> usize {
-        self.cfg.max_episode_steps
-    }
-
-    fn reset(&mut self, rng: &mut dyn Rng) -> Vec<f64> {
+impl Locomotion {
+    /// Starts an episode from gymnasium's reset distribution (infallible, unlike the
+    /// [`Env`] method it backs).
+    pub fn reset(&mut self, rng: &mut dyn Rng) -> Vec<f64> {
         let (scale, normal_qvel) = match self.cfg.kind {
             EnvKind::HalfCheetah => (0.1, true),
-            EnvKind::Hopper => (5e-3, false),
+            _ => (5e-3, false),
         };
         let qpos: Vec<f64> = self
             .init_qpos
@@ -234,7 +219,8 @@ impl Env for Locomotion {
         self.reset_to(&qpos, &qvel)
     }
 
-    fn step(&mut self, action: &[f64]) -> Step {
+    /// Applies `action` (infallible, unlike the [`Env`] method it backs).
+    pub fn step(&mut self, action: &[f64]) -> Step {
         let a: Vec<f64> = if self.cfg.clip_actions {
             action.iter().map(|x| x.clamp(-1.0, 1.0)).collect()
         } else {
@@ -256,8 +242,9 @@ impl Env for Locomotion {
                 obs,
                 reward: 1.0 * x_velocity - 0.1 * sq,
                 terminated: false,
+                tasks_done: None,
             },
-            EnvKind::Hopper => {
+            _ => {
                 let healthy = self.hopper_healthy();
                 let healthy_reward = match self.cfg.hopper_rule {
                     HopperRule::V5 => (healthy as u8 as f64) * 1.0,
@@ -268,9 +255,32 @@ impl Env for Locomotion {
                     obs,
                     reward: rewards - 1e-3 * sq,
                     terminated: !healthy,
+                    tasks_done: None,
                 }
             }
         }
+    }
+}
+
+impl Env for Locomotion {
+    fn obs_dim(&self) -> usize {
+        self.init_qpos.len() - 1 + self.init_qvel.len()
+    }
+
+    fn act_dim(&self) -> usize {
+        self.nu
+    }
+
+    fn max_episode_steps(&self) -> usize {
+        self.cfg.max_episode_steps
+    }
+
+    fn reset(&mut self, rng: &mut dyn Rng) -> Result<Vec<f64>, EnvError> {
+        Ok(Locomotion::reset(self, rng))
+    }
+
+    fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
+        Ok(Locomotion::step(self, action))
     }
 
     fn state(&self) -> Vec<f64> {

@@ -1,13 +1,64 @@
-//! Environments: MuJoCo locomotion with gymnasium's v5 semantics, and the `Env` trait every
-//! simulator (later also the Python manipulation workers) implements.
+//! Environments: MuJoCo locomotion with gymnasium's v5 semantics, the manipulation tasks
+//! driven in Python worker processes ([`worker`]), and the `Env` trait both implement.
 
 pub mod ars;
 pub mod locomotion;
 pub mod rollout;
+pub mod scripted;
+pub mod worker;
 
 use std::path::PathBuf;
 
 pub use locomotion::{HopperRule, Locomotion, LocomotionConfig};
+pub use worker::{WorkerEnv, WorkerOptions};
+
+/// Why an environment could not be made or stepped.
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    /// The model file is missing (set-up has not run) or does not compile.
+    #[error("cannot load {path}: {reason}. Run `make` (it fetches gymnasium's model files) or set UAPA_ASSETS")]
+    Model {
+        /// The XML path.
+        path: String,
+        /// MuJoCo's message.
+        reason: String,
+    },
+    /// The Python worker could not be started (no interpreter, packages missing).
+    #[error("cannot start the {env} worker ({python}): {reason}. Run `make setup-manip` (it creates .deps/venv-manip) or set UAPA_MANIP_PYTHON")]
+    WorkerStart {
+        /// Task.
+        env: String,
+        /// Interpreter tried.
+        python: String,
+        /// What failed.
+        reason: String,
+    },
+    /// The worker process ended or broke the protocol while working.
+    #[error("the {env} worker failed in the episode with reset seed {seed}: {detail}")]
+    Worker {
+        /// Task.
+        env: String,
+        /// Reset seed of the episode it was running (`none` before the first reset).
+        seed: String,
+        /// Its pid, the request it was answering, what happened and the end of its stderr.
+        detail: String,
+    },
+    /// The worker did not answer in time; it was killed.
+    #[error("the {env} worker did not answer {what} within {secs} s (episode with reset seed {seed}); it was killed. Raise UAPA_WORKER_TIMEOUT if the machine is just slow")]
+    Hang {
+        /// Task.
+        env: String,
+        /// Reset seed of the episode it was running.
+        seed: String,
+        /// Its pid and the request.
+        what: String,
+        /// The time-out.
+        secs: u64,
+    },
+    /// A task that this simulator does not provide.
+    #[error("{0}")]
+    Unsupported(String),
+}
 
 /// What one environment step returns.
 #[derive(Debug, Clone, PartialEq)]
@@ -18,9 +69,16 @@ pub struct Step {
     pub reward: f64,
     /// The episode ended for a reason inside the task (e.g. the hopper fell).
     pub terminated: bool,
+    /// Sub-tasks completed so far in the episode (manipulation: 0 or 1 for robosuite, 0–4
+    /// for Franka Kitchen); `None` for tasks without a success notion (locomotion).
+    pub tasks_done: Option<u32>,
 }
 
 /// A simulator with continuous actions.
+///
+/// Stepping may fail (a worker process dies); simulators in this process never fail. Many
+/// environments are stepped together with [`Env::step_start`] / [`Env::step_finish`], so
+/// that out-of-process simulators run in parallel: start a step in all, then finish all.
 pub trait Env {
     /// Observation width.
     fn obs_dim(&self) -> usize;
@@ -28,10 +86,26 @@ pub trait Env {
     fn act_dim(&self) -> usize;
     /// Time limit of an episode, in steps.
     fn max_episode_steps(&self) -> usize;
+    /// Sub-tasks an episode must complete to count as a success; `None` when the task has
+    /// no success notion (locomotion: returns only).
+    fn tasks(&self) -> Option<u32> {
+        None
+    }
     /// Starts an episode from the environment's own seeded reset distribution.
-    fn reset(&mut self, rng: &mut dyn rand::Rng) -> Vec<f64>;
+    fn reset(&mut self, rng: &mut dyn rand::Rng) -> Result<Vec<f64>, EnvError>;
     /// Applies `action`.
-    fn step(&mut self, action: &[f64]) -> Step;
+    fn step(&mut self, action: &[f64]) -> Result<Step, EnvError>;
+    /// Begins applying `action`; returns the step when it is already done (in-process
+    /// simulators), else `None` and [`Env::step_finish`] returns it.
+    fn step_start(&mut self, action: &[f64]) -> Result<Option<Step>, EnvError> {
+        self.step(action).map(Some)
+    }
+    /// The step begun by [`Env::step_start`] when that returned `None`.
+    fn step_finish(&mut self) -> Result<Step, EnvError> {
+        Err(EnvError::Unsupported(
+            "step_finish without a step in flight".into(),
+        ))
+    }
     /// The simulator state to store with the data (e.g. MuJoCo qpos ++ qvel).
     fn state(&self) -> Vec<f64>;
     /// The bodies and joints [`Env::pose`] reports on, for recordings; `None` when the
@@ -65,6 +139,35 @@ pub struct Pose {
     pub joints: Vec<f64>,
 }
 
+/// Steps every environment with its action, in parallel where they run out of process.
+/// Results are in the order of `envs`; the first failure is returned after every started
+/// step was collected (so no worker is left with an unread reply).
+pub fn step_all(envs: &mut [&mut dyn Env], actions: &[&[f64]]) -> Result<Vec<Step>, EnvError> {
+    let mut started = Vec::with_capacity(envs.len());
+    for (e, a) in envs.iter_mut().zip(actions) {
+        started.push(e.step_start(a));
+    }
+    let mut out = Vec::with_capacity(envs.len());
+    let mut first_err = None;
+    for (e, s) in envs.iter_mut().zip(started) {
+        let r = match s {
+            Ok(Some(step)) => Ok(step),
+            Ok(None) => e.step_finish(),
+            Err(err) => Err(err),
+        };
+        match r {
+            Ok(step) => out.push(step),
+            Err(err) => {
+                first_err.get_or_insert(err);
+            }
+        }
+    }
+    match first_err {
+        Some(e) => Err(e),
+        None => Ok(out),
+    }
+}
+
 /// One step of an evaluation rollout, as reported to observers (recordings).
 pub struct Frame<'a> {
     /// Episode within the evaluation.
@@ -77,7 +180,7 @@ pub struct Frame<'a> {
     pub env: &'a dyn Env,
 }
 
-/// The locomotion tasks.
+/// The tasks: MuJoCo locomotion (in process) and manipulation (Python workers).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum EnvKind {
@@ -85,46 +188,122 @@ pub enum EnvKind {
     HalfCheetah,
     /// Hopper (11-D observation, 3-D action).
     Hopper,
+    /// robosuite Lift, one Panda (19-D robomimic low-dim observation, 7-D OSC_POSE action).
+    Lift,
+    /// robosuite PickPlaceCan (robomimic "Can").
+    Can,
+    /// robosuite NutAssemblySquare (robomimic "Square").
+    Square,
+    /// robosuite TwoArmTransport, two Pandas (14-D action).
+    Transport,
+    /// gymnasium-robotics FrankaKitchen-v1 with microwave, kettle, light switch and slide
+    /// cabinet (59-D observation, 9-D action).
+    Kitchen,
 }
 
 impl EnvKind {
-    /// Parses `halfcheetah`, `half-cheetah`, `HalfCheetah`, `hopper` (case-insensitive).
+    /// Every task, locomotion first.
+    pub const ALL: [EnvKind; 7] = [
+        EnvKind::HalfCheetah,
+        EnvKind::Hopper,
+        EnvKind::Lift,
+        EnvKind::Can,
+        EnvKind::Square,
+        EnvKind::Transport,
+        EnvKind::Kitchen,
+    ];
+
+    /// Parses `halfcheetah`, `hopper`, `lift`, `can`, `square`, `transport`, `kitchen` and
+    /// the simulators' own names (`HalfCheetah`, `PickPlaceCan`, `NutAssemblySquare`,
+    /// `TwoArmTransport`, `FrankaKitchen-v1`), case-insensitive.
     pub fn parse(s: &str) -> Option<EnvKind> {
-        match s.to_ascii_lowercase().replace(['-', '_'], "").as_str() {
+        match s.to_ascii_lowercase().replace(['-', '_', ' '], "").as_str() {
             "halfcheetah" => Some(EnvKind::HalfCheetah),
             "hopper" => Some(EnvKind::Hopper),
+            "lift" => Some(EnvKind::Lift),
+            "can" | "pickplacecan" => Some(EnvKind::Can),
+            "square" | "nutassemblysquare" => Some(EnvKind::Square),
+            "transport" | "twoarmtransport" => Some(EnvKind::Transport),
+            "kitchen" | "frankakitchen" | "frankakitchenv1" => Some(EnvKind::Kitchen),
             _ => None,
         }
     }
 
-    /// Name as D4RL spells it in dataset names (`halfcheetah`, `hopper`).
+    /// The names [`EnvKind::parse`] takes, for messages.
+    pub const NAMES: &'static str = "halfcheetah, hopper, lift, can, square, transport or kitchen";
+
+    /// Short name, as in dataset names (`halfcheetah`, `hopper`, `lift`, …, `kitchen`).
     pub fn d4rl_name(self) -> &'static str {
         match self {
             EnvKind::HalfCheetah => "halfcheetah",
             EnvKind::Hopper => "hopper",
+            EnvKind::Lift => "lift",
+            EnvKind::Can => "can",
+            EnvKind::Square => "square",
+            EnvKind::Transport => "transport",
+            EnvKind::Kitchen => "kitchen",
         }
     }
 
-    /// gymnasium's model file.
-    pub fn xml_file(self) -> &'static str {
+    /// Whether the task runs in a Python worker (manipulation) rather than in process.
+    pub fn is_manipulation(self) -> bool {
+        !matches!(self, EnvKind::HalfCheetah | EnvKind::Hopper)
+    }
+
+    /// gymnasium's model file (locomotion only).
+    pub fn xml_file(self) -> Option<&'static str> {
         match self {
-            EnvKind::HalfCheetah => "half_cheetah.xml",
-            EnvKind::Hopper => "hopper.xml",
+            EnvKind::HalfCheetah => Some("half_cheetah.xml"),
+            EnvKind::Hopper => Some("hopper.xml"),
+            _ => None,
         }
     }
 
-    /// D4RL's reference returns (random, expert) for the normalised score.
-    pub fn d4rl_reference(self) -> (f64, f64) {
+    /// Episode length: gymnasium's 1000 for locomotion; robomimic's rollout horizons
+    /// (400 for Lift, Can and Square, 700 for Transport) and 280 for Franka Kitchen (the
+    /// horizon of D4RL's kitchen datasets).
+    pub fn horizon(self) -> usize {
         match self {
-            EnvKind::HalfCheetah => (-280.178953, 12135.0),
-            EnvKind::Hopper => (-20.272305, 3234.3),
+            EnvKind::HalfCheetah | EnvKind::Hopper => 1000,
+            EnvKind::Lift | EnvKind::Can | EnvKind::Square => 400,
+            EnvKind::Transport => 700,
+            EnvKind::Kitchen => 280,
         }
     }
 
-    /// D4RL normalised score: 100 · (R − R_random) / (R_expert − R_random).
+    /// D4RL's reference returns (random, expert) for the normalised score (locomotion).
+    pub fn d4rl_reference(self) -> Option<(f64, f64)> {
+        match self {
+            EnvKind::HalfCheetah => Some((-280.178953, 12135.0)),
+            EnvKind::Hopper => Some((-20.272305, 3234.3)),
+            _ => None,
+        }
+    }
+
+    /// D4RL normalised score: 100 · (R − R_random) / (R_expert − R_random); NaN for tasks
+    /// without reference returns (manipulation reports success rates instead).
     pub fn normalised_score(self, ret: f64) -> f64 {
-        let (lo, hi) = self.d4rl_reference();
-        100.0 * (ret - lo) / (hi - lo)
+        match self.d4rl_reference() {
+            Some((lo, hi)) => 100.0 * (ret - lo) / (hi - lo),
+            None => f64::NAN,
+        }
+    }
+}
+
+/// Makes `n` environments of `kind` (manipulation workers start in parallel).
+pub fn make_many(kind: EnvKind, n: usize) -> Result<Vec<Box<dyn Env>>, EnvError> {
+    if kind.is_manipulation() {
+        let opts = WorkerOptions::new(kind);
+        Ok(WorkerEnv::spawn_many(&opts, n)?
+            .into_iter()
+            .map(|w| Box::new(w) as Box<dyn Env>)
+            .collect())
+    } else {
+        (0..n)
+            .map(|_| {
+                Locomotion::new(LocomotionConfig::new(kind)).map(|e| Box::new(e) as Box<dyn Env>)
+            })
+            .collect()
     }
 }
 
@@ -148,5 +327,11 @@ mod tests {
         assert!((EnvKind::HalfCheetah.normalised_score(12135.0) - 100.0).abs() < 1e-12);
         assert_eq!(EnvKind::parse("Half-Cheetah"), Some(EnvKind::HalfCheetah));
         assert_eq!(EnvKind::parse("walker"), None);
+        assert!(EnvKind::Lift.normalised_score(10.0).is_nan());
+        for k in EnvKind::ALL {
+            assert_eq!(EnvKind::parse(k.d4rl_name()), Some(k));
+        }
+        assert_eq!(EnvKind::parse("FrankaKitchen-v1"), Some(EnvKind::Kitchen));
+        assert_eq!(EnvKind::parse("NutAssemblySquare"), Some(EnvKind::Square));
     }
 }

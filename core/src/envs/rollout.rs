@@ -7,7 +7,7 @@
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::{Env, Locomotion, LocomotionConfig};
+use super::{Env, EnvError, Locomotion, LocomotionConfig};
 use crate::store::{Matrix, TrajectoryStore};
 
 /// Maps observations to actions.
@@ -41,6 +41,8 @@ pub struct Collected {
     pub store: TrajectoryStore,
     /// Return of every complete episode (not the one cut by `max_steps`), in order.
     pub returns: Vec<f64>,
+    /// Most sub-tasks done at any step of each complete episode (0 for locomotion).
+    pub tasks_done: Vec<u32>,
     /// Environment steps taken.
     pub steps: usize,
 }
@@ -62,12 +64,13 @@ pub struct CollectSpec {
     pub seed: u64,
 }
 
-struct Slot {
-    env: Locomotion,
+struct Slot<'e> {
+    env: &'e mut Box<dyn Env>,
     rng: ChaCha8Rng,
     obs: Vec<f64>,
     t: usize,
     ret: f64,
+    best: u32,
     rows: EpisodeRows,
 }
 
@@ -84,10 +87,7 @@ struct EpisodeRows {
 
 /// Rolls `policy` out in `spec.batch` environments in lockstep. Episode `k` always uses
 /// the RNG stream `seed + k`, so the data does not depend on the batch size.
-pub fn collect(
-    policy: &dyn Policy,
-    spec: &CollectSpec,
-) -> Result<Collected, super::locomotion::EnvError> {
+pub fn collect(policy: &dyn Policy, spec: &CollectSpec) -> Result<Collected, EnvError> {
     collect_with(policy, spec, &mut |_| {})
 }
 
@@ -96,67 +96,126 @@ pub fn collect_with(
     policy: &dyn Policy,
     spec: &CollectSpec,
     progress: &mut dyn FnMut(usize),
-) -> Result<Collected, super::locomotion::EnvError> {
+) -> Result<Collected, EnvError> {
     let batch = spec.batch.max(1).min(spec.episodes.max(1));
-    let mut slots = Vec::with_capacity(batch);
+    let mut envs = (0..batch)
+        .map(|_| Locomotion::new(spec.env.clone()).map(|e| Box::new(e) as Box<dyn Env>))
+        .collect::<Result<Vec<_>, _>>()?;
+    let episodes = Episodes {
+        episodes: spec.episodes,
+        max_steps: spec.max_steps,
+        seed: spec.seed,
+        stop_on_success: false,
+    };
+    collect_in(policy, &mut envs, &episodes, progress)
+}
+
+/// Which episodes [`collect_in`] records.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Episodes {
+    /// Episodes to record (at least one), unless `max_steps` is reached first.
+    pub episodes: usize,
+    /// Keep this many transitions in total (see [`CollectSpec::max_steps`]).
+    pub max_steps: Option<usize>,
+    /// Episode `k` uses the RNG stream `seed + k`.
+    pub seed: u64,
+    /// End an episode (as a termination) at the step its task succeeds, as robomimic's
+    /// demonstrations do.
+    pub stop_on_success: bool,
+}
+
+/// Rolls `policy` out in the given environments in lockstep (any [`Env`]: locomotion in
+/// process, manipulation in workers stepped in parallel). Episode `k` uses the RNG stream
+/// `seed + k` (its reset and the policy's noise), so the data does not depend on how many
+/// environments there are.
+pub fn collect_in(
+    policy: &dyn Policy,
+    envs: &mut [Box<dyn Env>],
+    spec: &Episodes,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Collected, EnvError> {
+    let Some(first) = envs.first() else {
+        return Err(EnvError::Unsupported("collect_in: no environments".into()));
+    };
+    let (obs_dim, act_dim) = (first.obs_dim(), first.act_dim());
+    let mut slots = Vec::with_capacity(envs.len());
     let mut next_episode = 0u64;
-    for _ in 0..batch {
-        let mut env = Locomotion::new(spec.env.clone())?;
+    let mut started: Vec<u64> = Vec::new();
+    for env in envs.iter_mut().take(spec.episodes.max(1)) {
         let mut rng = ChaCha8Rng::seed_from_u64(spec.seed.wrapping_add(next_episode));
+        started.push(next_episode);
         next_episode += 1;
-        let obs = env.reset(&mut rng);
+        let obs = env.reset(&mut rng)?;
         slots.push(Some(Slot {
             env,
             rng,
             obs,
             t: 0,
             ret: 0.0,
+            best: 0,
             rows: EpisodeRows::default(),
         }));
     }
-    let (obs_dim, act_dim) = {
-        let s = slots[0].as_ref().expect("slot");
-        (s.env.obs_dim(), s.env.act_dim())
-    };
     // Finished episodes, keyed by episode number so the output order is fixed.
-    let mut done: Vec<(u64, EpisodeRows, f64)> = Vec::new();
-    let mut started: Vec<u64> = (0..batch as u64).collect();
+    let mut done: Vec<(u64, EpisodeRows, f64, u32)> = Vec::new();
     let mut total = 0usize;
-    let mut action = vec![0.0; act_dim];
     let limit = spec.max_steps.unwrap_or(usize::MAX);
+    let mut actions: Vec<Vec<f64>> = vec![vec![0.0; act_dim]; slots.len()];
+    let mut states: Vec<Vec<f64>> = vec![Vec::new(); slots.len()];
     while slots.iter().any(Option::is_some) {
+        // Start a step everywhere, then finish them: workers simulate in parallel.
+        let mut pending = Vec::with_capacity(slots.len());
+        for (i, slot) in slots.iter_mut().enumerate() {
+            let Some(s) = slot.as_mut() else {
+                pending.push(None);
+                continue;
+            };
+            policy.act(&s.obs, &mut s.rng, &mut actions[i]);
+            for a in actions[i].iter_mut() {
+                *a = a.clamp(-1.0, 1.0);
+            }
+            states[i] = s.env.state();
+            pending.push(Some(s.env.step_start(&actions[i])?));
+        }
         for (i, slot) in slots.iter_mut().enumerate() {
             let Some(s) = slot.as_mut() else { continue };
-            policy.act(&s.obs, &mut s.rng, &mut action);
-            let clipped: Vec<f64> = action.iter().map(|a| a.clamp(-1.0, 1.0)).collect();
-            let state = s.env.state();
-            let step = s.env.step(&clipped);
+            let step = match pending[i].take().expect("started") {
+                Some(step) => step,
+                None => s.env.step_finish()?,
+            };
             s.t += 1;
             total += 1;
             if total.is_multiple_of(1000) {
                 progress(total);
             }
             s.ret += step.reward;
+            s.best = s.best.max(step.tasks_done.unwrap_or(0));
+            let success = spec.stop_on_success
+                && s.env
+                    .tasks()
+                    .is_some_and(|n| step.tasks_done.unwrap_or(0) >= n);
+            let terminated = step.terminated || success;
             let time_up = s.t >= s.env.max_episode_steps();
             let r = &mut s.rows;
             r.obs.extend(s.obs.iter().map(|&x| x as f32));
             r.next.extend(step.obs.iter().map(|&x| x as f32));
-            r.act.extend(clipped.iter().map(|&x| x as f32));
+            r.act.extend(actions[i].iter().map(|&x| x as f32));
             r.rew.push(step.reward as f32);
-            r.term.push(step.terminated);
-            r.timeout.push(time_up && !step.terminated);
-            r.state.extend_from_slice(&state);
+            r.term.push(terminated);
+            r.timeout.push(time_up && !terminated);
+            r.state.extend_from_slice(&states[i]);
             s.obs = step.obs;
-            if step.terminated || time_up {
+            if terminated || time_up {
                 let rows = std::mem::take(&mut s.rows);
-                done.push((started[i], rows, s.ret));
+                done.push((started[i], rows, s.ret, s.best));
                 if next_episode < spec.episodes as u64 && total < limit {
                     s.rng = ChaCha8Rng::seed_from_u64(spec.seed.wrapping_add(next_episode));
                     started[i] = next_episode;
                     next_episode += 1;
-                    s.obs = s.env.reset(&mut s.rng);
+                    s.obs = s.env.reset(&mut s.rng)?;
                     s.t = 0;
                     s.ret = 0.0;
+                    s.best = 0;
                 } else {
                     *slot = None;
                 }
@@ -167,7 +226,8 @@ pub fn collect_with(
     // Keep episodes in order up to the step budget, cutting the last one.
     let mut kept = 0usize;
     let mut cut = Vec::new();
-    for (k, mut r, ret) in done {
+    let mut tasks_done = Vec::new();
+    for (k, mut r, ret, best) in done {
         if kept >= limit {
             break;
         }
@@ -190,6 +250,7 @@ pub fn collect_with(
             cut.push((k, r, f64::NAN));
         } else {
             kept += n;
+            tasks_done.push(best);
             cut.push((k, r, ret));
         }
     }
@@ -223,6 +284,7 @@ pub fn collect_with(
     Ok(Collected {
         store,
         returns,
+        tasks_done,
         steps: total,
     })
 }
@@ -233,7 +295,7 @@ pub fn evaluate(
     env: &LocomotionConfig,
     episodes: usize,
     seed: u64,
-) -> Result<(f64, f64), super::locomotion::EnvError> {
+) -> Result<(f64, f64), EnvError> {
     let c = collect(
         policy,
         &CollectSpec {

@@ -21,7 +21,7 @@ use super::net::{EpsNet, EpsNetConfig, NetKind};
 use super::schedule::Schedule;
 use super::transformer::EpsTransformerConfig;
 use crate::envs::locomotion::EnvError;
-use crate::envs::{Env, EnvKind, Locomotion, LocomotionConfig};
+use crate::envs::EnvKind;
 use crate::store::{Matrix, TrajectoryStore};
 
 /// Per-dimension min–max normaliser to [−1, 1].
@@ -439,8 +439,29 @@ pub struct Evaluation {
     pub mean: f64,
     /// Standard deviation of the returns.
     pub std: f64,
-    /// D4RL normalised score of the mean.
+    /// The paper's score: D4RL normalised score of the mean for locomotion, success rate
+    /// in % for manipulation (Table 1).
     pub normalised: f64,
+    /// Share of episodes that completed every sub-task (manipulation only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub success: Option<f64>,
+    /// Most sub-tasks completed in each episode (manipulation only; Franka Kitchen's
+    /// p1–p4 are the shares of episodes with at least 1–4).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub tasks_done: Vec<u32>,
+    /// Sub-tasks a success needs (manipulation only: 1, or 4 for Franka Kitchen).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tasks: Option<u32>,
+}
+
+impl Evaluation {
+    /// Share of episodes that completed at least `k` sub-tasks (Franka Kitchen's p_k).
+    pub fn at_least(&self, k: u32) -> Option<f64> {
+        (!self.tasks_done.is_empty()).then(|| {
+            self.tasks_done.iter().filter(|&&d| d >= k).count() as f64
+                / self.tasks_done.len() as f64
+        })
+    }
 }
 
 /// A policy that samples normalised action chunks from normalised observation windows.
@@ -513,23 +534,23 @@ pub fn evaluate_observed(
     let (obs_norm, act_norm) = (policy.obs_norm(), policy.act_norm());
     let (obs_dim, act_dim) = (obs_norm.lo.len(), act_norm.lo.len());
     let device = crate::backend::device();
-    let mut envs = (0..episodes)
-        .map(|_| Locomotion::new(LocomotionConfig::new(env)))
-        .collect::<Result<Vec<_>, _>>()?;
+    let mut envs = crate::envs::make_many(env, episodes)?;
     let mut hist: Vec<Vec<Vec<f64>>> = Vec::new();
     for (k, e) in envs.iter_mut().enumerate() {
         let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(k as u64));
-        let o = e.reset(&mut rng);
+        let o = e.reset(&mut rng)?;
         hist.push(vec![o; cfg.obs_steps]);
         on_frame(crate::envs::Frame {
             episode: k,
             t: 0,
             reward: 0.0,
-            env: &*e,
+            env: &**e,
         });
     }
+    let tasks = envs.first().and_then(|e| e.tasks());
     let mut done = vec![false; episodes];
     let mut returns = vec![0.0; episodes];
+    let mut best = vec![0u32; episodes];
     let mut t = 0;
     let mut round = 0u64;
     let max = envs.first().map_or(0, |e| e.max_episode_steps());
@@ -551,11 +572,14 @@ pub fn evaluate_observed(
         let chunk: Vec<f32> = chunk.into_data().try_to_vec::<f32>().expect("f32 tensor");
         let per = cfg.horizon * act_dim;
         for j in 0..cfg.act_steps {
+            let row = cfg.obs_steps - 1 + j;
+            // Start the step of every running episode, then collect them (workers run in
+            // parallel); frames are reported in episode order afterwards.
+            let mut started = Vec::new();
             for (i, &k) in active.iter().enumerate() {
                 if done[k] {
                     continue;
                 }
-                let row = cfg.obs_steps - 1 + j;
                 let a: Vec<f64> = (0..act_dim)
                     .map(|d| {
                         act_norm
@@ -563,17 +587,26 @@ pub fn evaluate_observed(
                             as f64
                     })
                     .collect();
-                let st = envs[k].step(&a);
+                started.push((k, envs[k].step_start(&a)?));
+            }
+            for (k, st) in started {
+                let st = match st {
+                    Some(st) => st,
+                    None => envs[k].step_finish()?,
+                };
                 returns[k] += st.reward;
                 on_frame(crate::envs::Frame {
                     episode: k,
                     t: t + 1,
                     reward: st.reward,
-                    env: &envs[k],
+                    env: &*envs[k],
                 });
                 hist[k].remove(0);
                 hist[k].push(st.obs);
-                if st.terminated {
+                best[k] = best[k].max(st.tasks_done.unwrap_or(0));
+                // robomimic's rollouts stop at the first success.
+                let succeeded = tasks.is_some_and(|n| best[k] >= n);
+                if st.terminated || succeeded {
                     done[k] = true;
                 }
             }
@@ -584,10 +617,18 @@ pub fn evaluate_observed(
         }
     }
     let (mean, std) = crate::envs::rollout::mean_std(&returns);
+    let success =
+        tasks.map(|n| best.iter().filter(|&&b| b >= n).count() as f64 / episodes.max(1) as f64);
     Ok(Evaluation {
-        normalised: env.normalised_score(mean),
+        normalised: match success {
+            Some(s) => 100.0 * s,
+            None => env.normalised_score(mean),
+        },
         returns,
         mean,
         std,
+        success,
+        tasks_done: if tasks.is_some() { best } else { Vec::new() },
+        tasks,
     })
 }

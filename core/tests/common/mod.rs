@@ -86,7 +86,7 @@ pub fn hopper(
     };
     generate(
         &spec,
-        Some(&PolicySet::embedded(EnvKind::Hopper)),
+        PolicySet::embedded(EnvKind::Hopper).as_ref(),
         &mut |_| {},
     )
     .unwrap()

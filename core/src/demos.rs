@@ -1,0 +1,179 @@
+//! Scripted demonstrations for the manipulation tasks, written as robomimic HDF5.
+//!
+//! Robomimic's datasets are human teleoperation; to work without downloading them, a scripted
+//! expert ([`crate::envs::scripted::LiftExpert`]) runs in the task's workers with Gaussian
+//! noise on its translation actions at several levels, so the demonstrations are of graded
+//! quality (the spread of successes and failures that preference labels need). Each noise
+//! level gets an equal share of the transition budget; episode `k` of level `l` is reset
+//! with the stream `seed + 100 000·l + k`. Demonstrations end at their first success (a
+//! `done`), as robomimic's do, or at the horizon.
+//!
+//! The file is a robomimic *dataset*: `data/demo_N` with `obs/` and `next_obs/` per key,
+//! `actions`, `rewards` (robosuite's shaped reward), `dones`, `states` (MjSimState), masks
+//! `train` / `valid` (90 % / 10 %), and `data@env_args` as the worker built the task.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use crate::envs::rollout::{collect_in, Episodes};
+use crate::envs::scripted::LiftExpert;
+use crate::envs::{Env, EnvError, EnvKind, WorkerEnv, WorkerOptions};
+use crate::io::robomimic::{self, WriteOptions};
+use crate::io::ReadResult;
+use crate::store::TrajectoryStore;
+
+/// The default noise levels: noiseless, then σ = 0.2, 0.5 and 1.0 on the translation actions.
+pub const NOISE_LEVELS: [f64; 4] = [0.0, 0.2, 0.5, 1.0];
+
+/// What [`generate`] makes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScriptedSpec {
+    /// The task (only Lift has a scripted expert so far).
+    pub env: EnvKind,
+    /// Transitions in all (split equally over the noise levels).
+    pub steps: usize,
+    /// Noise levels (standard deviations on the translation actions).
+    pub noise: Vec<f64>,
+    /// Seed.
+    pub seed: u64,
+    /// Workers stepped in parallel.
+    pub workers: usize,
+    /// Episode length (default: the task's horizon).
+    pub horizon: Option<usize>,
+}
+
+/// Scripted demonstrations and what they achieved.
+#[derive(Debug, Clone)]
+pub struct Demos {
+    /// The transitions, one episode per demonstration, keys as the worker sends them.
+    pub store: TrajectoryStore,
+    /// Per noise level: (σ, episodes, successes).
+    pub levels: Vec<(f64, usize, usize)>,
+    /// The workers' `env_args` (robomimic's form).
+    pub env_args: serde_json::Value,
+}
+
+/// Runs the scripted expert of `spec.env` at every noise level in `spec.workers` workers.
+pub fn generate(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<Demos, EnvError> {
+    if spec.env != EnvKind::Lift {
+        return Err(EnvError::Unsupported(format!(
+            "no scripted expert for {} yet (only lift); read robomimic's own datasets instead (`uapa inspect FILE.hdf5`)",
+            spec.env.d4rl_name()
+        )));
+    }
+    if spec.noise.is_empty() || spec.steps == 0 {
+        return Err(EnvError::Unsupported(
+            "scripted demonstrations need at least one noise level and one step".into(),
+        ));
+    }
+    let mut opts = WorkerOptions::new(spec.env);
+    if let Some(h) = spec.horizon {
+        opts.horizon = h.max(1);
+    }
+    let workers = WorkerEnv::spawn_many(&opts, spec.workers.max(1))?;
+    let keys = workers[0].spec().obs_keys.clone();
+    let env_args = workers[0].spec().env_args.clone();
+    let mut envs: Vec<Box<dyn Env>> = workers
+        .into_iter()
+        .map(|w| Box::new(w) as Box<dyn Env>)
+        .collect();
+    let share = spec.steps.div_ceil(spec.noise.len());
+    let mut parts = Vec::new();
+    let mut levels = Vec::new();
+    let mut done_before = 0;
+    for (l, &noise) in spec.noise.iter().enumerate() {
+        let episodes = Episodes {
+            episodes: share,
+            max_steps: Some(share.min(spec.steps - done_before)),
+            seed: spec.seed.wrapping_add(100_000 * l as u64),
+            stop_on_success: true,
+        };
+        let c = collect_in(&LiftExpert { noise }, &mut envs, &episodes, &mut |n| {
+            progress(done_before + n)
+        })?;
+        done_before += c.store.len();
+        progress(done_before);
+        let successes = c.tasks_done.iter().filter(|&&d| d >= 1).count();
+        levels.push((noise, c.tasks_done.len(), successes));
+        parts.push(c.store);
+    }
+    let mut store = concat(parts);
+    store.obs_keys = keys;
+    for (i, ep) in store.episodes.iter_mut().enumerate() {
+        ep.name = Some(format!("demo_{i}"));
+    }
+    store
+        .metadata
+        .insert("generator".into(), "uapa scripted".into());
+    store.metadata.insert(
+        "noise_levels".into(),
+        spec.noise
+            .iter()
+            .map(|n| n.to_string())
+            .collect::<Vec<_>>()
+            .join(","),
+    );
+    Ok(Demos {
+        store,
+        levels,
+        env_args,
+    })
+}
+
+/// Stores one after the other (episodes renumbered).
+fn concat(parts: Vec<TrajectoryStore>) -> TrajectoryStore {
+    let mut it = parts.into_iter();
+    let mut out = it.next().unwrap_or_default();
+    for p in it {
+        let base = out.len();
+        out.observations.extend(&p.observations);
+        if let (Some(a), Some(b)) = (out.next_observations.as_mut(), p.next_observations.as_ref()) {
+            a.extend(b);
+        }
+        out.actions.extend(&p.actions);
+        if let (Some(a), Some(b)) = (out.rewards.as_mut(), p.rewards.as_ref()) {
+            a.extend_from_slice(b);
+        }
+        out.terminals.extend_from_slice(&p.terminals);
+        out.timeouts.extend_from_slice(&p.timeouts);
+        if let (Some(a), Some(b)) = (out.states.as_mut(), p.states.as_ref()) {
+            a.extend(b);
+        }
+        out.episodes.extend(p.episodes.into_iter().map(|mut e| {
+            e.start += base;
+            e
+        }));
+    }
+    out
+}
+
+/// Writes demonstrations as a robomimic dataset with `train` / `valid` masks (every tenth
+/// demonstration is `valid`).
+pub fn write(path: &Path, demos: &Demos) -> ReadResult<()> {
+    let names: Vec<String> = demos
+        .store
+        .episodes
+        .iter()
+        .enumerate()
+        .map(|(i, e)| e.name.clone().unwrap_or_else(|| format!("demo_{i}")))
+        .collect();
+    let mut masks = BTreeMap::new();
+    let (valid, train): (Vec<_>, Vec<_>) = names.iter().enumerate().partition(|(i, _)| i % 10 == 9);
+    masks.insert(
+        "train".to_string(),
+        train.into_iter().map(|x| x.1.clone()).collect(),
+    );
+    masks.insert(
+        "valid".to_string(),
+        valid.into_iter().map(|x| x.1.clone()).collect(),
+    );
+    robomimic::write(
+        path,
+        &demos.store,
+        &WriteOptions {
+            obs: true,
+            masks,
+            env_args: Some(demos.env_args.clone()),
+        },
+    )
+}

@@ -1,0 +1,168 @@
+//! The manipulation tasks through their Python workers: real robosuite and gymnasium-robotics
+//! processes (`.deps/venv-manip`, made by `make test`). Skips, saying why, when the
+//! interpreter is absent (plain `cargo test` on a machine without the set-up).
+
+use uapa_core::envs::rollout::{collect_in, Episodes};
+use uapa_core::envs::scripted::LiftExpert;
+use uapa_core::envs::{step_all, Env, EnvError, EnvKind, WorkerEnv, WorkerOptions};
+
+fn options(kind: EnvKind) -> Option<WorkerOptions> {
+    let o = WorkerOptions::new(kind);
+    if o.python.exists() {
+        Some(o)
+    } else {
+        println!(
+            "SKIP: {} not found (run `make setup-manip` or set UAPA_MANIP_PYTHON)",
+            o.python.display()
+        );
+        None
+    }
+}
+
+/// `steps` steps of a fixed action sequence after `reset_seed(seed)`: observations,
+/// rewards, sub-task counts.
+fn trace(w: &mut WorkerEnv, seed: u64, steps: usize) -> Vec<(Vec<f64>, f64, Option<u32>)> {
+    let first = w.reset_seed(seed).expect("reset");
+    let mut out = vec![(first, 0.0, None)];
+    let n = w.act_dim();
+    for t in 0..steps {
+        let a: Vec<f64> = (0..n)
+            .map(|j| ((t * 7 + j * 3) % 11) as f64 / 5.0 - 1.0)
+            .collect();
+        let s = w.step(&a).expect("step");
+        out.push((s.obs, s.reward, s.tasks_done));
+    }
+    out
+}
+
+#[test]
+fn lift_and_kitchen_workers_step_and_reset_reproducibly() {
+    for (kind, obs_dim, act_dim, tasks) in [(EnvKind::Lift, 19, 7, 1), (EnvKind::Kitchen, 59, 9, 4)]
+    {
+        let Some(mut opts) = options(kind) else {
+            return;
+        };
+        opts.horizon = 20;
+        let mut ws = WorkerEnv::spawn_many(&opts, 2).expect("two workers start");
+        let spec = ws[0].spec().clone();
+        assert_eq!(
+            (ws[0].obs_dim(), ws[0].act_dim()),
+            (obs_dim, act_dim),
+            "{kind:?}"
+        );
+        assert_eq!(ws[0].tasks(), Some(tasks));
+        ws[0].reset_seed(1).expect("reset");
+        assert_eq!(ws[0].state().len(), spec.state_dim);
+        if kind == EnvKind::Lift {
+            let keys: Vec<&str> = spec.obs_keys.iter().map(|k| k.0.as_str()).collect();
+            assert_eq!(
+                keys,
+                [
+                    "object",
+                    "robot0_eef_pos",
+                    "robot0_eef_quat",
+                    "robot0_gripper_qpos"
+                ]
+            );
+            assert_eq!(spec.env_args["env_name"], "Lift");
+        }
+        // The same seed reproduces exactly, in the same worker after other episodes and in
+        // another process; another seed gives another start.
+        let a = trace(&mut ws[0], 7, 10);
+        let _ = trace(&mut ws[0], 8, 3);
+        let b = trace(&mut ws[0], 7, 10);
+        let c = trace(&mut ws[1], 7, 10);
+        assert_eq!(a, b, "{kind:?}: same worker, same seed");
+        assert_eq!(a, c, "{kind:?}: another worker, same seed");
+        let d = trace(&mut ws[1], 9, 0);
+        assert_ne!(a[0].0, d[0].0, "{kind:?}: seeds 7 and 9 start alike");
+        assert!(a.iter().all(|s| s.0.iter().all(|x| x.is_finite())));
+        // The robot moved.
+        assert_ne!(a[0].0, a[10].0);
+        // Stepping both in parallel gives what stepping each alone gave.
+        ws[0].reset_seed(7).unwrap();
+        ws[1].reset_seed(7).unwrap();
+        let act: Vec<f64> = (0..act_dim)
+            .map(|j| ((j * 3) % 11) as f64 / 5.0 - 1.0)
+            .collect();
+        let (w0, w1) = ws.split_at_mut(1);
+        let both = step_all(&mut [&mut w0[0], &mut w1[0]], &[&act, &act]).expect("step_all");
+        assert_eq!(both[0].obs, a[1].0);
+        assert_eq!(both[1].obs, a[1].0);
+    }
+}
+
+#[test]
+fn a_killed_worker_gives_an_error_naming_task_and_seed() {
+    let Some(opts) = options(EnvKind::Lift) else {
+        return;
+    };
+    let mut w = WorkerEnv::spawn(&opts).expect("start");
+    w.reset_seed(1234).expect("reset");
+    let pid = w.pid();
+    w.kill();
+    let err = w.step(&[0.0; 7]).expect_err("a dead worker cannot step");
+    assert!(matches!(err, EnvError::Worker { .. }), "{err:?}");
+    let msg = err.to_string();
+    assert!(msg.contains("lift worker"), "{msg}");
+    assert!(msg.contains(&format!("pid {pid}")), "{msg}");
+    assert!(msg.contains("reset seed 1234"), "{msg}");
+    assert!(msg.contains("exited"), "{msg}");
+
+    // A worker that stops answering is timed out and killed.
+    let mut w = WorkerEnv::spawn(&opts).expect("start");
+    w.reset_seed(6).unwrap();
+    w.set_timeout(std::time::Duration::from_secs(1));
+    // SIGSTOP: the process lives but never replies.
+    let stopped = std::process::Command::new("kill")
+        .args(["-STOP", &w.pid().to_string()])
+        .status()
+        .expect("kill -STOP");
+    assert!(stopped.success());
+    let err = w.step(&[0.0; 7]).expect_err("a stopped worker times out");
+    let msg = err.to_string();
+    assert!(matches!(err, EnvError::Hang { .. }), "{msg}");
+    assert!(
+        msg.contains("within 1 s") && msg.contains("reset seed 6"),
+        "{msg}"
+    );
+
+    // A missing interpreter says what to run.
+    let mut none = opts;
+    none.python = "/nonexistent/python".into();
+    let msg = WorkerEnv::spawn(&none).expect_err("no python").to_string();
+    assert!(msg.contains("make setup-manip"), "{msg}");
+}
+
+#[test]
+fn the_scripted_lift_expert_lifts_the_cube() {
+    let Some(mut opts) = options(EnvKind::Lift) else {
+        return;
+    };
+    opts.horizon = 120;
+    let mut envs: Vec<Box<dyn Env>> = WorkerEnv::spawn_many(&opts, 2)
+        .expect("start")
+        .into_iter()
+        .map(|w| Box::new(w) as Box<dyn Env>)
+        .collect();
+    let spec = Episodes {
+        episodes: 4,
+        max_steps: None,
+        seed: 42,
+        stop_on_success: true,
+    };
+    let c = collect_in(&LiftExpert { noise: 0.0 }, &mut envs, &spec, &mut |_| {}).expect("collect");
+    assert_eq!(c.tasks_done.len(), 4);
+    let succeeded = c.tasks_done.iter().filter(|&&d| d == 1).count();
+    assert!(
+        succeeded >= 3,
+        "noiseless expert lifted {succeeded} of 4: {:?}",
+        c.tasks_done
+    );
+    // Successful demos end at their success, as a termination, like robomimic's.
+    assert_eq!(c.store.episodes.len(), 4);
+    assert!(c.store.terminals.iter().filter(|&&t| t).count() >= succeeded);
+    assert!(c.store.len() < 4 * 120);
+    // The states are robosuite's flattened MjSimState (time, qpos, qvel).
+    assert_eq!(c.store.states.as_ref().unwrap().cols, 32);
+}
