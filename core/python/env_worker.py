@@ -3,7 +3,7 @@
 One process holds one manipulation environment (robosuite or gymnasium-robotics) and
 answers one JSON object per line on stdin with one JSON object per line on stdout. The Rust
 side (`uapa_core::envs::worker`) starts it, sends the requests below and reads the replies;
-the format is documented in `docs/env-worker.md`.
+the format is documented in `docs/formats/env-worker.md`.
 
 Requests: {"op": "make", "protocol": 1, "env": NAME, "horizon": H}
           {"op": "reset", "seed": S}

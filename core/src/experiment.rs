@@ -400,8 +400,9 @@ pub fn read_result(dir: &Path) -> Option<TrainResult> {
     serde_json::from_slice(&b).ok()
 }
 
-/// One row per cell: method, noise, seed, final return / std / normalised score, reference
-/// return, contradicting share.
+/// One row per cell: method, noise, seed, final return / std / normalised score (success %
+/// for manipulation), reference return, contradicting share, and the success shares of the
+/// final policy and of the reference (NaN for locomotion).
 pub fn cell_frame(rows: &[CellResult]) -> PolarsResult<DataFrame> {
     let last = |v: &Vec<f64>| v.last().copied().unwrap_or(f64::NAN);
     df!(
@@ -412,6 +413,8 @@ pub fn cell_frame(rows: &[CellResult]) -> PolarsResult<DataFrame> {
         "return_std" => rows.iter().map(|r| last(&r.result.return_std)).collect::<Vec<_>>(),
         "normalised" => rows.iter().map(|r| last(&r.result.normalised)).collect::<Vec<_>>(),
         "reference_return" => rows.iter().map(|r| r.result.reference_return.unwrap_or(f64::NAN)).collect::<Vec<_>>(),
+        "success" => rows.iter().map(|r| last(&r.result.success)).collect::<Vec<_>>(),
+        "reference_success" => rows.iter().map(|r| r.result.reference_success.unwrap_or(f64::NAN)).collect::<Vec<_>>(),
         "contradicting" => rows.iter().map(|r| last(&r.result.contradicting)).collect::<Vec<_>>(),
     )
 }
@@ -455,7 +458,13 @@ pub fn markdown_table(rows: &[CellResult]) -> String {
             .collect();
         (!xs.is_empty()).then(|| (mean_std(&xs), mean_std(&rs).0, xs.len()))
     };
-    let mut s = String::from("| method | BC reference return |");
+    // Manipulation cells report success rates (Table 1), locomotion normalised scores.
+    let success = rows.iter().any(|r| !r.result.success.is_empty());
+    let mut s = String::from(if success {
+        "| method | BC reference success % |"
+    } else {
+        "| method | BC reference return |"
+    });
     for n in &noises {
         s.push_str(&format!(" {n} |"));
     }
@@ -466,7 +475,13 @@ pub fn markdown_table(rows: &[CellResult]) -> String {
         let refs: Vec<f64> = rows
             .iter()
             .filter(|r| r.cell.method == m)
-            .filter_map(|r| r.result.reference_return)
+            .filter_map(|r| {
+                if success {
+                    r.result.reference_success.map(|x| 100.0 * x)
+                } else {
+                    r.result.reference_return
+                }
+            })
             .collect();
         let reference = if refs.is_empty() {
             "–".to_string()
@@ -513,10 +528,16 @@ pub fn write_tables(dir: &Path, rows: &[CellResult]) -> Result<(), PipelineError
         ParquetWriter::new(b).finish(&mut df).map(|_| ())
     })?;
     write("results.csv", &mut |b| CsvWriter::new(b).finish(&mut df))?;
+    let what = if rows.iter().any(|r| !r.result.success.is_empty()) {
+        "Final success rate in % after the last round, mean ± std over seeds (mean return in \
+         parentheses, n = seeds); the BC reference's success rate before alignment"
+    } else {
+        "Final D4RL normalised score after the last round, mean ± std over seeds (mean return \
+         in parentheses, n = seeds); the BC reference's return before alignment"
+    };
     let md = format!(
-        "# Results\n\nFinal D4RL normalised score after the last round, mean ± std over seeds \
-         (mean return in parentheses, n = seeds); the BC reference's return before alignment \
-         (diffusion or Gaussian-mixture policy, as the method uses) for comparison.\n\n{}",
+        "# Results\n\n{what} (diffusion or Gaussian-mixture policy, as the method uses) for \
+         comparison.\n\n{}",
         markdown_table(rows)
     );
     let p = dir.join("results.md");

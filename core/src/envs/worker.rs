@@ -3,7 +3,7 @@
 //! These simulators exist only in Python, so each environment is one child process running
 //! the worker script `core/python/env_worker.py` (compiled into this library and passed to
 //! the interpreter with `-c`). The two sides exchange one JSON object per line; the protocol
-//! (version [`PROTOCOL`]) is documented in `docs/env-worker.md`. Many workers are stepped in
+//! (version [`PROTOCOL`]) is documented in `docs/formats/env-worker.md`. Many workers are stepped in
 //! parallel through [`Env::step_start`] / [`Env::step_finish`] (see [`super::step_all`]).
 //!
 //! A worker that exits, answers with an error or stays silent longer than the time-out
