@@ -99,15 +99,28 @@ pub fn train_cmd(a: TrainArgs) -> Result<()> {
             .collect::<Vec<_>>()
             .join(" → ")
     };
-    crate::outln!(
-        "{} seed {} on {}: reference return {}; return per round {}; normalised {}",
-        r.method,
-        r.seed,
-        r.env,
-        r.reference_return.map_or("–".into(), |x| format!("{x:.1}")),
-        fmt(&r.returns),
-        fmt(&r.normalised)
-    );
+    if r.success.is_empty() {
+        crate::outln!(
+            "{} seed {} on {}: reference return {}; return per round {}; normalised {}",
+            r.method,
+            r.seed,
+            r.env,
+            r.reference_return.map_or("–".into(), |x| format!("{x:.1}")),
+            fmt(&r.returns),
+            fmt(&r.normalised)
+        );
+    } else {
+        crate::outln!(
+            "{} seed {} on {}: reference success {}; success % per round {}; return per round {}",
+            r.method,
+            r.seed,
+            r.env,
+            r.reference_success
+                .map_or("–".into(), |x| format!("{:.0} %", 100.0 * x)),
+            fmt(&r.normalised),
+            fmt(&r.returns)
+        );
+    }
     crate::outln!(
         "{:.1} s; run in {}",
         t0.elapsed().as_secs_f64(),

@@ -275,24 +275,7 @@ fn concat(parts: Vec<Part>) -> Part {
     let mut it = parts.into_iter();
     let (mut s, mut r) = it.next().expect("at least one part");
     for (t, rr) in it {
-        let off = s.len();
-        s.observations.extend(&t.observations);
-        if let (Some(a), Some(b)) = (s.next_observations.as_mut(), t.next_observations.as_ref()) {
-            a.extend(b);
-        }
-        s.actions.extend(&t.actions);
-        if let (Some(a), Some(b)) = (s.rewards.as_mut(), t.rewards.as_ref()) {
-            a.extend_from_slice(b);
-        }
-        s.terminals.extend_from_slice(&t.terminals);
-        s.timeouts.extend_from_slice(&t.timeouts);
-        if let (Some(a), Some(b)) = (s.states.as_mut(), t.states.as_ref()) {
-            a.extend(b);
-        }
-        s.episodes.extend(t.episodes.into_iter().map(|mut e| {
-            e.start += off;
-            e
-        }));
+        s.append(t);
         r.extend(rr);
     }
     (s, r)

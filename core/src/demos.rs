@@ -125,24 +125,7 @@ fn concat(parts: Vec<TrajectoryStore>) -> TrajectoryStore {
     let mut it = parts.into_iter();
     let mut out = it.next().unwrap_or_default();
     for p in it {
-        let base = out.len();
-        out.observations.extend(&p.observations);
-        if let (Some(a), Some(b)) = (out.next_observations.as_mut(), p.next_observations.as_ref()) {
-            a.extend(b);
-        }
-        out.actions.extend(&p.actions);
-        if let (Some(a), Some(b)) = (out.rewards.as_mut(), p.rewards.as_ref()) {
-            a.extend_from_slice(b);
-        }
-        out.terminals.extend_from_slice(&p.terminals);
-        out.timeouts.extend_from_slice(&p.timeouts);
-        if let (Some(a), Some(b)) = (out.states.as_mut(), p.states.as_ref()) {
-            a.extend(b);
-        }
-        out.episodes.extend(p.episodes.into_iter().map(|mut e| {
-            e.start += base;
-            e
-        }));
+        out.append(p);
     }
     out
 }

@@ -544,3 +544,61 @@ pub fn write_tables(dir: &Path, rows: &[CellResult]) -> Result<(), PipelineError
     crate::io::write_atomic(&p, md.as_bytes()).map_err(|e| crate::io::ReadError::io(&p, e))?;
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(method: Method, seed: u64, success: &[f64], reference: f64) -> CellResult {
+        let config: TrainConfig = toml::from_str("[data]\nenv = \"lift\"").expect("config");
+        CellResult {
+            cell: Cell {
+                method,
+                noise: "reversal:0.2:0.5".into(),
+                seed,
+                config,
+            },
+            result: TrainResult {
+                method: method.name().into(),
+                seed,
+                env: "lift".into(),
+                returns: vec![50.0; success.len()],
+                return_std: vec![1.0; success.len()],
+                normalised: success.iter().map(|s| 100.0 * s).collect(),
+                reference_return: Some(40.0),
+                success: success.to_vec(),
+                reference_success: Some(reference),
+                contradicting: vec![0.1; success.len()],
+            },
+        }
+    }
+
+    #[test]
+    fn manipulation_tables_show_success_rates_over_seeds() {
+        let rows = vec![
+            row(Method::DiffUapa, 42, &[0.4, 0.6], 0.4),
+            row(Method::DiffUapa, 43, &[0.5, 0.8], 0.3),
+            row(Method::DiffCpl, 42, &[0.4, 0.5], 0.4),
+        ];
+        let t = markdown_table(&rows);
+        assert!(t.contains("BC reference success %"), "{t}");
+        // Final success 60 % and 80 %: mean 70, sample std 14.14; reference 35 ± 7.
+        assert!(
+            t.contains("| diff-uapa | 35 ± 7 | **70.0 ± 14.1 (50, n=2)** |"),
+            "{t}"
+        );
+        assert!(
+            t.contains("| diff-cpl | 40 ± 0 | 50.0 ± 0.0 (50, n=1) |"),
+            "{t}"
+        );
+        let df = cell_frame(&rows).unwrap();
+        let s: Vec<f64> = df
+            .column("success")
+            .unwrap()
+            .f64()
+            .unwrap()
+            .into_no_null_iter()
+            .collect();
+        assert_eq!(s, [0.6, 0.8, 0.5]);
+    }
+}

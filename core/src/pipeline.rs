@@ -58,6 +58,15 @@ pub struct DataSpec {
     /// Scripted-annotator settings when no labels are given.
     #[serde(default)]
     pub label: LabelSettings,
+    /// The paper's protocol for the manipulation tasks: roll the BC reference (trained on
+    /// the data above) out for this many episodes and label and align on those rollouts
+    /// instead of on the data. 0 (the default): label the data itself.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub rollouts: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// Dataset generation settings (see `uapa datasets generate`).
@@ -429,13 +438,28 @@ pub fn preferences(
     store: &TrajectoryStore,
     work: &Path,
 ) -> Result<(PreferenceSet, Vec<PathBuf>), PipelineError> {
+    preferences_of(cfg, store, None, work)
+}
+
+/// [`preferences`] of a store that is not the configured dataset (rollouts): `store_sha`
+/// joins the cache key, so each set of rollouts has its own labels.
+fn preferences_of(
+    cfg: &TrainConfig,
+    store: &TrajectoryStore,
+    store_sha: Option<&str>,
+    work: &Path,
+) -> Result<(PreferenceSet, Vec<PathBuf>), PipelineError> {
     if !cfg.data.labels.is_empty() {
         let opts = crate::io::labels::ImportOptions::default();
         let (set, _) = inspect::load_preferences(&cfg.data.labels, &opts)?;
         return Ok((set, cfg.data.labels.clone()));
     }
     let l = &cfg.data.label;
-    let tag = sha_of(&serde_json::to_vec(l).expect("serialisable"));
+    let mut key = serde_json::to_vec(l).expect("serialisable");
+    if let Some(sha) = store_sha {
+        key.extend_from_slice(sha.as_bytes());
+    }
+    let tag = sha_of(&key);
     let p = work.join(format!("labels-{}.json", &tag[..12]));
     if p.exists() {
         return Ok((PreferenceSet::load(&p)?, vec![p]));
@@ -468,6 +492,21 @@ fn sha_of(b: &[u8]) -> String {
     h.finalize().iter().map(|x| format!("{x:02x}")).collect()
 }
 
+/// What identifies a BC reference: the data, the BC settings with the seed, the policy class.
+fn reference_key(cfg: &TrainConfig, dataset_sha: &str, gaussian: bool, seed: u64) -> String {
+    let bc = cfg.bc.clone().with_seed(seed);
+    format!(
+        "{}{}{}",
+        dataset_sha,
+        serde_json::to_string(&bc).expect("serialisable"),
+        if gaussian {
+            format!("gmm{}", cfg.gmm_components)
+        } else {
+            String::new()
+        }
+    )
+}
+
 /// The BC reference for `cfg` and `seed`, trained once into `work/bc-<hash>` and reused.
 pub fn reference(
     cfg: &TrainConfig,
@@ -479,16 +518,7 @@ pub fn reference(
     progress: &mut dyn FnMut(Progress<'_>),
 ) -> Result<Reference, PipelineError> {
     let bc = cfg.bc.clone().with_seed(seed);
-    let key = format!(
-        "{}{}{}",
-        dataset_sha,
-        serde_json::to_string(&bc).expect("serialisable"),
-        if gaussian {
-            format!("gmm{}", cfg.gmm_components)
-        } else {
-            String::new()
-        }
-    );
+    let key = reference_key(cfg, dataset_sha, gaussian, seed);
     let dir = work.join(format!(
         "{}-{}",
         if gaussian { "bc-gmm" } else { "bc" },
@@ -542,6 +572,58 @@ pub fn reference(
     Ok(Reference::Diffusion(p))
 }
 
+/// Rollouts of `reference` (`cfg.data.rollouts` episodes, reset streams from
+/// `cfg.eval.seed + 1 000 000`, apart from the evaluation episodes), cached in `work` as a
+/// D4RL-layout file keyed by the reference and the count. Returns the store, its path and
+/// its sha256.
+pub fn reference_rollouts(
+    cfg: &TrainConfig,
+    env: EnvKind,
+    reference: &Reference,
+    reference_key: &str,
+    work: &Path,
+    progress: &mut dyn FnMut(Progress<'_>),
+) -> Result<(TrajectoryStore, PathBuf, String), PipelineError> {
+    let n = cfg.data.rollouts;
+    let seed = cfg.eval.seed.wrapping_add(1_000_000);
+    let tag = sha_of(format!("{reference_key}rollouts{n}seed{seed}").as_bytes());
+    let p = work.join(format!(
+        "rollouts-{}-{n}-{}.hdf5",
+        env.d4rl_name(),
+        &tag[..12]
+    ));
+    if !p.exists() {
+        progress(Progress::Phase {
+            name: "rollouts",
+            of: n,
+        });
+        let (e, store) = reference.rollouts(env, n, seed)?;
+        progress(Progress::Line(match e.success {
+            Some(s) => format!(
+                "rollouts of the reference: {n} episodes, {} transitions, success {:.0} %",
+                store.len(),
+                100.0 * s
+            ),
+            None => format!(
+                "rollouts of the reference: {n} episodes, {} transitions, return {:.1} ± {:.1}",
+                store.len(),
+                e.mean,
+                e.std
+            ),
+        }));
+        std::fs::create_dir_all(work).map_err(|e| crate::io::ReadError::io(work, e))?;
+        crate::datasets::write_d4rl(&p, &store, env)?;
+    }
+    let Loaded::Store { store, .. } = inspect::load(&p)? else {
+        return Err(PipelineError::Config(format!(
+            "{} is not a dataset",
+            p.display()
+        )));
+    };
+    let sha = sha256_file(&p).map_err(|e| crate::io::ReadError::io(&p, e))?;
+    Ok((*store, p, sha))
+}
+
 /// Fills the cache in `work` with what [`train`] of `cfg` needs: the dataset, the labels and
 /// the BC reference of its seed and policy class. Cells run in parallel afterwards find them.
 pub fn prepare(
@@ -550,9 +632,8 @@ pub fn prepare(
     progress: &mut dyn FnMut(Progress<'_>),
 ) -> Result<(), PipelineError> {
     let (store, data_path) = dataset(cfg, work, progress)?;
-    preferences(cfg, &store, work)?;
     let sha = sha256_file(&data_path).map_err(|e| crate::io::ReadError::io(&data_path, e))?;
-    reference(
+    let r = reference(
         cfg,
         &store,
         &sha,
@@ -561,6 +642,14 @@ pub fn prepare(
         work,
         progress,
     )?;
+    if cfg.data.rollouts > 0 {
+        let env = env_of(cfg)?;
+        let key = reference_key(cfg, &sha, cfg.align.method.gaussian(), cfg.align.seed);
+        let (ro, _, ro_sha) = reference_rollouts(cfg, env, &r, &key, work, progress)?;
+        preferences_of(cfg, &ro, Some(&ro_sha), work)?;
+    } else {
+        preferences(cfg, &store, work)?;
+    }
     Ok(())
 }
 
@@ -590,8 +679,6 @@ pub fn train_rounds(
 ) -> Result<Option<TrainResult>, PipelineError> {
     let env = env_of(cfg)?;
     let (store, data_path) = dataset(cfg, work, progress)?;
-    let (set, label_paths) = preferences(cfg, &store, work)?;
-    set.check_range(store_rows(&set, &store), &data_path)?;
     let data_sha = sha256_file(&data_path).map_err(|e| crate::io::ReadError::io(&data_path, e))?;
     let method = cfg.align.method;
     let seed = cfg.align.seed;
@@ -604,6 +691,23 @@ pub fn train_rounds(
         work,
         progress,
     )?;
+    if cfg.data.rollouts > 0 && !cfg.data.labels.is_empty() {
+        return Err(PipelineError::Config(
+            "data.rollouts labels new rollouts with scripted annotators; it cannot be combined with data.labels (label files index the dataset)".into(),
+        ));
+    }
+    // The trajectories that are labelled and aligned on: the data, or (the paper's protocol
+    // for manipulation) rollouts of the reference trained on it.
+    let (store, data_path, data_sha, set, label_paths) = if cfg.data.rollouts > 0 {
+        let key = reference_key(cfg, &data_sha, method.gaussian(), seed);
+        let (ro, ro_path, ro_sha) = reference_rollouts(cfg, env, &reference, &key, work, progress)?;
+        let (set, paths) = preferences_of(cfg, &ro, Some(&ro_sha), work)?;
+        (ro, ro_path, ro_sha, set, paths)
+    } else {
+        let (set, paths) = preferences(cfg, &store, work)?;
+        (store, data_path, data_sha, set, paths)
+    };
+    set.check_range(store_rows(&set, &store), &data_path)?;
     let bcc = reference.bc_config().clone();
     let (on, an) = match &reference {
         Reference::Diffusion(p) => (p.obs_norm.clone(), p.act_norm.clone()),

@@ -155,6 +155,69 @@ impl TrajectoryStore {
         self.actions.cols
     }
 
+    /// A store from per-row columns (row-major matrices): observations, next observations,
+    /// actions, rewards, terminal and time-out flags, simulator states; episodes are split
+    /// at the flags ([`TrajectoryStore::episodes_from_flags`]).
+    ///
+    /// # Panics
+    /// When a column's length is not its width times the reward count (a caller bug).
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_columns(
+        obs_dim: usize,
+        act_dim: usize,
+        obs: Vec<f32>,
+        next: Vec<f32>,
+        act: Vec<f32>,
+        rewards: Vec<f32>,
+        terminals: Vec<bool>,
+        timeouts: Vec<bool>,
+        states: Vec<f64>,
+    ) -> TrajectoryStore {
+        let rows = rewards.len();
+        let state_dim = states.len().checked_div(rows).unwrap_or(0);
+        TrajectoryStore {
+            observations: Matrix::new(rows, obs_dim, obs).expect("observation rows"),
+            next_observations: Some(Matrix::new(rows, obs_dim, next).expect("next rows")),
+            actions: Matrix::new(rows, act_dim, act).expect("action rows"),
+            episodes: TrajectoryStore::episodes_from_flags(&terminals, &timeouts, Some(&rewards)),
+            rewards: Some(rewards),
+            terminals,
+            timeouts,
+            states: Some(Matrix::new(rows, state_dim, states).expect("state rows")),
+            ..TrajectoryStore::default()
+        }
+    }
+
+    /// Appends the rows and episodes of `other` (same widths; optional columns are kept only
+    /// where both stores have them).
+    pub fn append(&mut self, other: TrajectoryStore) {
+        let off = self.len();
+        self.observations.extend(&other.observations);
+        match (
+            self.next_observations.as_mut(),
+            other.next_observations.as_ref(),
+        ) {
+            (Some(a), Some(b)) => a.extend(b),
+            _ => self.next_observations = None,
+        }
+        self.actions.extend(&other.actions);
+        match (self.rewards.as_mut(), other.rewards.as_ref()) {
+            (Some(a), Some(b)) => a.extend_from_slice(b),
+            _ => self.rewards = None,
+        }
+        self.terminals.extend_from_slice(&other.terminals);
+        self.timeouts.extend_from_slice(&other.timeouts);
+        match (self.states.as_mut(), other.states.as_ref()) {
+            (Some(a), Some(b)) => a.extend(b),
+            _ => self.states = None,
+        }
+        self.episodes
+            .extend(other.episodes.into_iter().map(|mut e| {
+                e.start += off;
+                e
+            }));
+    }
+
     /// Splits rows into episodes at `terminal || timeout`; a trailing run without either flag
     /// becomes a [`EpisodeEnd::Partial`] episode. Returns are summed when rewards exist.
     pub fn episodes_from_flags(

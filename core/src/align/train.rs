@@ -57,6 +57,21 @@ impl Reference {
         }
     }
 
+    /// Recorded episodes of the policy (see [`crate::policy::bc::rollouts`]).
+    pub fn rollouts(
+        &self,
+        env: crate::envs::EnvKind,
+        episodes: usize,
+        seed: u64,
+    ) -> Result<(crate::policy::bc::Evaluation, crate::store::TrajectoryStore), crate::envs::EnvError>
+    {
+        use crate::policy::bc::rollouts;
+        match self {
+            Reference::Diffusion(p) => rollouts(p, env, episodes, seed),
+            Reference::Gmm(p) => rollouts(p, env, episodes, seed),
+        }
+    }
+
     /// The BC settings (windows) of the policy.
     pub fn bc_config(&self) -> &BcConfig {
         match self {

@@ -8,7 +8,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::{Env, EnvError, Locomotion, LocomotionConfig};
-use crate::store::{Matrix, TrajectoryStore};
+use crate::store::TrajectoryStore;
 
 /// Maps observations to actions.
 pub trait Policy {
@@ -255,7 +255,6 @@ pub fn collect_in(
         }
     }
     let done = cut;
-    let mut store = TrajectoryStore::default();
     let (mut o, mut n, mut a, mut rw, mut te, mut to, mut st) =
         (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
     let mut returns = Vec::new();
@@ -271,16 +270,7 @@ pub fn collect_in(
             returns.push(ret);
         }
     }
-    let rows = rw.len();
-    let state_dim = st.len().checked_div(rows).unwrap_or(0);
-    store.observations = Matrix::new(rows, obs_dim, o).expect("rows");
-    store.next_observations = Some(Matrix::new(rows, obs_dim, n).expect("rows"));
-    store.actions = Matrix::new(rows, act_dim, a).expect("rows");
-    store.episodes = TrajectoryStore::episodes_from_flags(&te, &to, Some(&rw));
-    store.rewards = Some(rw);
-    store.terminals = te;
-    store.timeouts = to;
-    store.states = Some(Matrix::new(rows, state_dim, st).expect("rows"));
+    let store = TrajectoryStore::from_columns(obs_dim, act_dim, o, n, a, rw, te, to, st);
     Ok(Collected {
         store,
         returns,

@@ -521,6 +521,10 @@ pub fn evaluate(
     evaluate_observed(policy, env, episodes, seed, &mut |_| {})
 }
 
+/// Manipulation episodes run at most this many at once (one worker process each); locomotion
+/// episodes all at once. Episode `k` always resets with the stream `seed + k`.
+pub const WORKER_BATCH: usize = 20;
+
 /// [`evaluate`], showing `on_frame` every state of every episode (after reset and after each
 /// step, in step order), e.g. for recordings. The observer cannot change the rollout.
 pub fn evaluate_observed(
@@ -530,13 +534,125 @@ pub fn evaluate_observed(
     seed: u64,
     on_frame: &mut dyn FnMut(crate::envs::Frame<'_>),
 ) -> Result<Evaluation, EnvError> {
+    run_episodes(policy, env, episodes, seed, on_frame, None)
+}
+
+/// Rolls the policy out as [`evaluate`] does and records every episode: the transitions
+/// (observations, executed actions, rewards, simulator states; an episode that succeeds
+/// ends there as a termination, one that reaches the horizon as a time-out) and the
+/// evaluation of the same episodes. The paper's protocol labels such rollouts of the BC
+/// reference for the manipulation tasks.
+pub fn rollouts(
+    policy: &impl ChunkPolicy,
+    env: EnvKind,
+    episodes: usize,
+    seed: u64,
+) -> Result<(Evaluation, TrajectoryStore), EnvError> {
+    let mut rows = Vec::new();
+    let e = run_episodes(policy, env, episodes, seed, &mut |_| {}, Some(&mut rows))?;
+    Ok((e, rows_to_store(rows)))
+}
+
+/// What one recorded episode holds.
+#[derive(Default)]
+struct EpisodeRecord {
+    obs: Vec<f32>,
+    next: Vec<f32>,
+    act: Vec<f32>,
+    rew: Vec<f32>,
+    state: Vec<f64>,
+    terminated: bool,
+}
+
+fn rows_to_store(rows: Vec<EpisodeRecord>) -> TrajectoryStore {
+    let first = rows.iter().find(|r| !r.rew.is_empty());
+    let width = |f: fn(&EpisodeRecord) -> usize| first.map_or(0, |r| f(r) / r.rew.len());
+    let (obs_dim, act_dim) = (width(|r| r.obs.len()), width(|r| r.act.len()));
+    let (mut o, mut nx, mut a, mut rw, mut te, mut to, mut st) =
+        (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
+    for r in rows {
+        let len = r.rew.len();
+        o.extend(r.obs);
+        nx.extend(r.next);
+        a.extend(r.act);
+        rw.extend(r.rew);
+        st.extend(r.state);
+        te.extend((0..len).map(|i| i + 1 == len && r.terminated));
+        to.extend((0..len).map(|i| i + 1 == len && !r.terminated));
+    }
+    TrajectoryStore::from_columns(obs_dim, act_dim, o, nx, a, rw, te, to, st)
+}
+
+fn run_episodes(
+    policy: &impl ChunkPolicy,
+    env: EnvKind,
+    episodes: usize,
+    seed: u64,
+    on_frame: &mut dyn FnMut(crate::envs::Frame<'_>),
+    mut record: Option<&mut Vec<EpisodeRecord>>,
+) -> Result<Evaluation, EnvError> {
+    let batch = if env.is_manipulation() {
+        WORKER_BATCH
+    } else {
+        episodes.max(1)
+    };
+    let mut returns = Vec::with_capacity(episodes);
+    let mut best = Vec::with_capacity(episodes);
+    let mut tasks = None;
+    let mut start = 0;
+    while start < episodes {
+        let n = batch.min(episodes - start);
+        let (r, b, t) = run_chunk(policy, env, start, n, seed, on_frame, record.as_deref_mut())?;
+        returns.extend(r);
+        best.extend(b);
+        tasks = t;
+        start += n;
+    }
+    let (mean, std) = crate::envs::rollout::mean_std(&returns);
+    let success =
+        tasks.map(|n| best.iter().filter(|&&b| b >= n).count() as f64 / episodes.max(1) as f64);
+    Ok(Evaluation {
+        normalised: match success {
+            Some(s) => 100.0 * s,
+            None => env.normalised_score(mean),
+        },
+        returns,
+        mean,
+        std,
+        success,
+        tasks_done: if tasks.is_some() { best } else { Vec::new() },
+        tasks,
+    })
+}
+
+/// Episodes `first .. first + episodes` in lockstep: their returns, most sub-tasks done, and
+/// the sub-tasks of a success.
+#[allow(clippy::type_complexity)]
+fn run_chunk(
+    policy: &impl ChunkPolicy,
+    env: EnvKind,
+    first: usize,
+    episodes: usize,
+    seed: u64,
+    on_frame: &mut dyn FnMut(crate::envs::Frame<'_>),
+    record: Option<&mut Vec<EpisodeRecord>>,
+) -> Result<(Vec<f64>, Vec<u32>, Option<u32>), EnvError> {
     let cfg = policy.config();
     let (obs_norm, act_norm) = (policy.obs_norm(), policy.act_norm());
     let (obs_dim, act_dim) = (obs_norm.lo.len(), act_norm.lo.len());
     let device = crate::backend::device();
+    // The first chunk samples with `seed` itself, so a single chunk (locomotion) is what
+    // evaluation always was.
+    let sample_seed = if first == 0 {
+        seed
+    } else {
+        seed ^ (first as u64).wrapping_mul(0x0100_0000_01B3)
+    };
     let mut envs = crate::envs::make_many(env, episodes)?;
+    let mut recs: Vec<EpisodeRecord> = (0..episodes).map(|_| EpisodeRecord::default()).collect();
     let mut hist: Vec<Vec<Vec<f64>>> = Vec::new();
-    for (k, e) in envs.iter_mut().enumerate() {
+    for (i, e) in envs.iter_mut().enumerate() {
+        let k = first + i;
         let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(k as u64));
         let o = e.reset(&mut rng)?;
         hist.push(vec![o; cfg.obs_steps]);
@@ -567,7 +683,7 @@ pub fn evaluate_observed(
             TensorData::new(cond, [active.len(), cfg.obs_steps, obs_dim]),
             &device,
         );
-        let chunk = policy.sample_chunk(cond, seed ^ round.wrapping_mul(0x9E37));
+        let chunk = policy.sample_chunk(cond, sample_seed ^ round.wrapping_mul(0x9E37));
         round += 1;
         let chunk: Vec<f32> = chunk.into_data().try_to_vec::<f32>().expect("f32 tensor");
         let per = cfg.horizon * act_dim;
@@ -587,6 +703,13 @@ pub fn evaluate_observed(
                             as f64
                     })
                     .collect();
+                if record.is_some() {
+                    let r = &mut recs[k];
+                    r.obs
+                        .extend(hist[k].last().expect("history").iter().map(|&x| x as f32));
+                    r.act.extend(a.iter().map(|&x| x as f32));
+                    r.state.extend(envs[k].state());
+                }
                 started.push((k, envs[k].step_start(&a)?));
             }
             for (k, st) in started {
@@ -596,16 +719,22 @@ pub fn evaluate_observed(
                 };
                 returns[k] += st.reward;
                 on_frame(crate::envs::Frame {
-                    episode: k,
+                    episode: first + k,
                     t: t + 1,
                     reward: st.reward,
                     env: &*envs[k],
                 });
-                hist[k].remove(0);
-                hist[k].push(st.obs);
                 best[k] = best[k].max(st.tasks_done.unwrap_or(0));
                 // robomimic's rollouts stop at the first success.
                 let succeeded = tasks.is_some_and(|n| best[k] >= n);
+                if record.is_some() {
+                    let r = &mut recs[k];
+                    r.next.extend(st.obs.iter().map(|&x| x as f32));
+                    r.rew.push(st.reward as f32);
+                    r.terminated = st.terminated || succeeded;
+                }
+                hist[k].remove(0);
+                hist[k].push(st.obs);
                 if st.terminated || succeeded {
                     done[k] = true;
                 }
@@ -616,19 +745,35 @@ pub fn evaluate_observed(
             }
         }
     }
-    let (mean, std) = crate::envs::rollout::mean_std(&returns);
-    let success =
-        tasks.map(|n| best.iter().filter(|&&b| b >= n).count() as f64 / episodes.max(1) as f64);
-    Ok(Evaluation {
-        normalised: match success {
-            Some(s) => 100.0 * s,
-            None => env.normalised_score(mean),
-        },
-        returns,
-        mean,
-        std,
-        success,
-        tasks_done: if tasks.is_some() { best } else { Vec::new() },
-        tasks,
-    })
+    if let Some(out) = record {
+        out.extend(recs);
+    }
+    Ok((returns, best, tasks))
+}
+
+#[cfg(test)]
+mod evaluation_tests {
+    use super::Evaluation;
+
+    #[test]
+    fn at_least_counts_episodes_with_k_subtasks() {
+        let e = Evaluation {
+            returns: vec![0.0; 5],
+            mean: 0.0,
+            std: 0.0,
+            normalised: 20.0,
+            success: Some(0.2),
+            tasks_done: vec![0, 1, 2, 4, 2],
+            tasks: Some(4),
+        };
+        let p: Vec<f64> = (1..=4).map(|k| e.at_least(k).unwrap()).collect();
+        assert_eq!(p, [0.8, 0.6, 0.2, 0.2]);
+        let loco = Evaluation {
+            tasks_done: vec![],
+            success: None,
+            tasks: None,
+            ..e
+        };
+        assert_eq!(loco.at_least(1), None);
+    }
 }

@@ -118,13 +118,19 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
             (mean, std, xs.len())
         })
     };
+    // Manipulation results score success rates (Table 1), locomotion D4RL normalised scores.
+    let score = if done.iter().any(|x| !x.1.success.is_empty()) {
+        "success rate (%)"
+    } else {
+        "D4RL normalised score"
+    };
     let mut figures = Vec::new();
     // Method comparison.
     figures.push(Figure {
         name: "method_comparison".into(),
-        title: "Final normalised score by method (mean ± std over seeds)".into(),
+        title: format!("Final {score} by method (mean ± std over seeds)"),
         x_label: "label noise".into(),
-        y_label: "D4RL normalised score".into(),
+        y_label: score.into(),
         plot: Plot::Bars {
             categories: noises.clone(),
             series: methods
@@ -148,9 +154,9 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
     if noises.len() > 1 && rates.iter().all(Option::is_some) {
         figures.push(Figure {
             name: "noise_sensitivity".into(),
-            title: "Noise sensitivity: final normalised score vs reversal rate".into(),
+            title: format!("Noise sensitivity: final {score} vs reversal rate"),
             x_label: "reversal rate r (%)".into(),
-            y_label: "D4RL normalised score".into(),
+            y_label: score.into(),
             plot: Plot::Lines {
                 series: methods
                     .iter()
@@ -272,7 +278,7 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
     let tables = vec![
         table(
             "normalised",
-            "Final D4RL normalised score after the last round, mean ± std over seeds (best in bold)",
+            &format!("Final {score} after the last round, mean ± std over seeds (best in bold)"),
             &|r| last(&r.normalised),
             1,
         ),
