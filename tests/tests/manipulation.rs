@@ -106,3 +106,54 @@ fn scripted_lift_demos_train_a_policy_that_is_evaluated_by_success() {
         text(&o.stderr)
     );
 }
+
+/// `data.rollouts`: the BC reference's rollouts are recorded, labelled and aligned on (the
+/// paper's manipulation protocol); shown on the quick Hopper preset (seconds, no workers).
+/// The run's dataset is the rollout file, whose episodes are the reference's.
+#[test]
+fn rollouts_of_the_reference_are_labelled_and_aligned_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(common::repo().join("presets/quick.toml")).unwrap();
+    let cfg = dir.path().join("ro.toml");
+    std::fs::write(&cfg, base.replace("[data]\n", "[data]\nrollouts = 6\n")).unwrap();
+    let out = dir.path().join("run");
+    let o = run(&[
+        "train",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let c: toml::Table =
+        toml::from_str(&std::fs::read_to_string(out.join("config.toml")).unwrap()).unwrap();
+    assert_eq!(c["data"]["rollouts"].as_integer(), Some(6));
+    let ds = c["run"]["dataset"].as_str().unwrap();
+    assert!(ds.contains("rollouts-hopper-6-"), "{ds}");
+    let o = run(&["inspect", ds, "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["episodes"].as_u64(), Some(6), "{v}");
+    let res: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(res["returns"].as_array().unwrap().len(), 2);
+    // Label files cannot be combined with rollouts (their indices are the dataset's).
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(
+        &bad,
+        base.replace("[data]\n", "[data]\nrollouts = 6\nlabels = [\"x.json\"]\n"),
+    )
+    .unwrap();
+    let o = run(&[
+        "train",
+        "--config",
+        bad.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o.stderr).contains("cannot be combined with data.labels"),
+        "{}",
+        text(&o.stderr)
+    );
+}
