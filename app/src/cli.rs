@@ -436,15 +436,18 @@ workers (.deps/venv-manip, `make setup-manip`) with Gaussian noise on its transl
 actions at each --noise level (equal shares of --steps), so the demonstrations are of graded
 quality; they end at their first success, as robomimic's do. Written as a robomimic dataset
 (obs/, next_obs/, states, train/valid masks, env_args). robosuite steps at ~150 steps/s per
-worker here: 20 000 transitions take ~1 min with 2 workers.
+worker here: 20 000 transitions take ~1 min with 2 workers. --kind random: uniform random
+actions in any manipulation task (lift, can, square, transport, kitchen), same layout.
 
 Examples:
   uapa datasets generate hopper --kind medium-replay --seed 42 --out hopper-medium-replay-uapa.hdf5
   uapa datasets generate halfcheetah --kind random --steps 1000000 --out halfcheetah-random-uapa.hdf5
   uapa datasets generate lift --kind scripted --steps 20000 --out lift-scripted.hdf5
-  uapa datasets generate lift --kind scripted --noise 0,0.5 --batch 4 --out lift-two-levels.hdf5")]
+  uapa datasets generate lift --kind scripted --noise 0,0.5 --batch 4 --out lift-two-levels.hdf5
+  uapa datasets generate kitchen --kind random --steps 2000 --out kitchen-random.hdf5")]
     Generate {
-        /// halfcheetah, hopper or lift.
+        /// halfcheetah, hopper, lift (scripted or random), can, square, transport, kitchen
+        /// (random).
         env: String,
         /// Dataset kind.
         #[arg(long, default_value = "medium")]

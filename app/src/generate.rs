@@ -100,6 +100,9 @@ pub fn datasets(cmd: DatasetsCmd) -> Result<()> {
     } = cmd;
     let env = env_kind(&env)?;
     if env.is_manipulation() || kind == "scripted" {
+        if env.is_manipulation() && kind == "random" {
+            return manip_random(env, steps, episodes, seed, batch.unwrap_or(2), &out);
+        }
         return scripted(
             env,
             &kind,
@@ -176,6 +179,42 @@ pub fn datasets(cmd: DatasetsCmd) -> Result<()> {
     Ok(())
 }
 
+/// `uapa datasets generate kitchen --kind random` (any manipulation task).
+fn manip_random(
+    env: EnvKind,
+    steps: usize,
+    episodes: Option<usize>,
+    seed: u64,
+    workers: usize,
+    out: &std::path::Path,
+) -> Result<()> {
+    if episodes.is_some() || steps == 0 {
+        bail!("with a manipulation task, set --steps (transitions, at least 1); --episodes is not supported");
+    }
+    let b = bar(steps as u64, "random");
+    let demos = uapa_core::demos::random(
+        &uapa_core::demos::ScriptedSpec {
+            env,
+            steps,
+            noise: Vec::new(),
+            seed,
+            workers,
+            horizon: None,
+        },
+        &mut |n| b.set_position(n as u64),
+    )?;
+    b.finish_and_clear();
+    uapa_core::demos::write(out, &demos)?;
+    let (_, n, ok) = demos.levels[0];
+    outln!(
+        "{}: {} transitions, {} episodes of random actions ({ok} of {n} complete episodes successful; robomimic layout)",
+        out.display(),
+        demos.store.len(),
+        demos.store.episodes.len()
+    );
+    Ok(())
+}
+
 /// `uapa datasets generate lift --kind scripted`.
 #[allow(clippy::too_many_arguments)]
 fn scripted(
@@ -190,7 +229,7 @@ fn scripted(
 ) -> Result<()> {
     if kind != "scripted" {
         bail!(
-            "{} data come from a scripted expert: use --kind scripted (got {kind:?})",
+            "{} data come from a scripted expert or random actions: use --kind scripted or --kind random (got {kind:?})",
             env.d4rl_name()
         );
     }

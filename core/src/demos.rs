@@ -15,7 +15,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use crate::envs::rollout::{collect_in, Episodes};
+use crate::envs::rollout::{collect_in, Episodes, RandomPolicy};
 use crate::envs::scripted::LiftExpert;
 use crate::envs::{Env, EnvError, EnvKind, WorkerEnv, WorkerOptions};
 use crate::io::robomimic::{self, WriteOptions};
@@ -47,10 +47,70 @@ pub struct ScriptedSpec {
 pub struct Demos {
     /// The transitions, one episode per demonstration, keys as the worker sends them.
     pub store: TrajectoryStore,
-    /// Per noise level: (σ, episodes, successes).
+    /// Per noise level: (σ, episodes, successes); σ is NaN for random actions.
     pub levels: Vec<(f64, usize, usize)>,
     /// The workers' `env_args` (robomimic's form).
     pub env_args: serde_json::Value,
+}
+
+/// Uniform random actions in [−1, 1] in any manipulation task (`spec.noise` is unused):
+/// data for smoke tests and for tasks without a scripted expert.
+pub fn random(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<Demos, EnvError> {
+    let (mut envs, keys, env_args) = workers(spec)?;
+    let episodes = Episodes {
+        episodes: spec.steps,
+        max_steps: Some(spec.steps),
+        seed: spec.seed,
+        stop_on_success: true,
+    };
+    let c = collect_in(&RandomPolicy, &mut envs, &episodes, progress)?;
+    let successes = c.tasks_done.iter().filter(|&&d| d >= 1).count();
+    Ok(finish(
+        vec![c.store],
+        vec![(f64::NAN, c.tasks_done.len(), successes)],
+        keys,
+        env_args,
+        "random",
+    ))
+}
+
+type Workers = (Vec<Box<dyn Env>>, Vec<(String, usize)>, serde_json::Value);
+
+fn workers(spec: &ScriptedSpec) -> Result<Workers, EnvError> {
+    let mut opts = WorkerOptions::new(spec.env);
+    if let Some(h) = spec.horizon {
+        opts.horizon = h.max(1);
+    }
+    let workers = WorkerEnv::spawn_many(&opts, spec.workers.max(1))?;
+    let keys = workers[0].spec().obs_keys.clone();
+    let env_args = workers[0].spec().env_args.clone();
+    let envs = workers
+        .into_iter()
+        .map(|w| Box::new(w) as Box<dyn Env>)
+        .collect();
+    Ok((envs, keys, env_args))
+}
+
+fn finish(
+    parts: Vec<TrajectoryStore>,
+    levels: Vec<(f64, usize, usize)>,
+    keys: Vec<(String, usize)>,
+    env_args: serde_json::Value,
+    generator: &str,
+) -> Demos {
+    let mut store = concat(parts);
+    store.obs_keys = keys;
+    for (i, ep) in store.episodes.iter_mut().enumerate() {
+        ep.name = Some(format!("demo_{i}"));
+    }
+    store
+        .metadata
+        .insert("generator".into(), format!("uapa {generator}"));
+    Demos {
+        store,
+        levels,
+        env_args,
+    }
 }
 
 /// Runs the scripted expert of `spec.env` at every noise level in `spec.workers` workers.
@@ -66,17 +126,7 @@ pub fn generate(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<
             "scripted demonstrations need at least one noise level and one step".into(),
         ));
     }
-    let mut opts = WorkerOptions::new(spec.env);
-    if let Some(h) = spec.horizon {
-        opts.horizon = h.max(1);
-    }
-    let workers = WorkerEnv::spawn_many(&opts, spec.workers.max(1))?;
-    let keys = workers[0].spec().obs_keys.clone();
-    let env_args = workers[0].spec().env_args.clone();
-    let mut envs: Vec<Box<dyn Env>> = workers
-        .into_iter()
-        .map(|w| Box::new(w) as Box<dyn Env>)
-        .collect();
+    let (mut envs, keys, env_args) = workers(spec)?;
     let share = spec.steps.div_ceil(spec.noise.len());
     let mut parts = Vec::new();
     let mut levels = Vec::new();

@@ -157,3 +157,52 @@ fn rollouts_of_the_reference_are_labelled_and_aligned_on() {
         text(&o.stderr)
     );
 }
+
+/// Franka Kitchen end to end: random-action data in kitchen workers → BC → evaluation that
+/// reports the paper's p1–p4 (shares of episodes with at least k of the 4 sub-tasks done).
+#[test]
+fn kitchen_random_data_train_and_evaluate_with_p1_to_p4() {
+    if !have_workers() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("kitchen.hdf5");
+    let o = run(&[
+        "datasets",
+        "generate",
+        "kitchen",
+        "--kind",
+        "random",
+        "--steps",
+        "300",
+        "--out",
+        ds.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let o = run(&["inspect", ds.to_str().unwrap(), "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        (v["obs_dim"].as_u64(), v["act_dim"].as_u64()),
+        (Some(59), Some(9))
+    );
+    let runs = dir.path().join("bc");
+    let o = run(&[
+        "bc",
+        "--dataset",
+        ds.to_str().unwrap(),
+        "--env",
+        "kitchen",
+        "--steps",
+        "10",
+        "--eval-episodes",
+        "2",
+        "--out",
+        runs.to_str().unwrap(),
+    ]);
+    let out = text(&o.stdout);
+    assert!(o.status.success(), "{}{}", out, text(&o.stderr));
+    assert!(out.contains("p1 ") && out.contains("p4 "), "{out}");
+    let e: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(runs.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(e["tasks"], 4);
+}
