@@ -181,25 +181,42 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
             },
         });
     }
-    // Return per round (first noise setting), round 0 = the BC reference.
+    // Return (or, for manipulation, success rate) per round (first noise setting), round 0
+    // = the BC reference.
     let n0 = &noises[0];
+    let by_success = score != "D4RL normalised score";
+    let per_round = |r: &TrainResult| -> Vec<f64> {
+        if by_success {
+            let mut v = vec![r.reference_success.map_or(f64::NAN, |x| 100.0 * x)];
+            v.extend(r.success.iter().map(|x| 100.0 * x));
+            v
+        } else {
+            let mut v = vec![r.reference_return.unwrap_or(f64::NAN)];
+            v.extend(&r.returns);
+            v
+        }
+    };
+    let what = if by_success { "Success rate" } else { "Return" };
     figures.push(Figure {
-        name: "return_per_round".into(),
-        title: format!("Return per round ({n0}; mean ± std over seeds)"),
+        name: if by_success {
+            "success_per_round"
+        } else {
+            "return_per_round"
+        }
+        .into(),
+        title: format!("{what} per round ({n0}; mean ± std over seeds)"),
         x_label: "round (0 = BC reference)".into(),
-        y_label: "episode return".into(),
+        y_label: if by_success {
+            "success rate (%)"
+        } else {
+            "episode return"
+        }
+        .into(),
         plot: Plot::Lines {
             series: methods
                 .iter()
                 .map(|&m| {
-                    let runs: Vec<Vec<f64>> = of(m, n0)
-                        .iter()
-                        .map(|x| {
-                            let mut v = vec![x.1.reference_return.unwrap_or(f64::NAN)];
-                            v.extend(&x.1.returns);
-                            v
-                        })
-                        .collect();
+                    let runs: Vec<Vec<f64>> = of(m, n0).iter().map(|x| per_round(&x.1)).collect();
                     let pw = pointwise(&runs);
                     Series {
                         name: m.name().into(),
@@ -288,12 +305,21 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
             &|r| last(&r.returns),
             0,
         ),
-        table(
-            "reference",
-            "Return of the BC reference before alignment (the diffusion or Gaussian-mixture policy each method starts from), mean ± std over seeds",
-            &|r| r.reference_return.unwrap_or(f64::NAN),
-            0,
-        ),
+        if by_success {
+            table(
+                "reference",
+                "Success rate (%) of the BC reference before alignment (the diffusion or Gaussian-mixture policy each method starts from), mean ± std over seeds",
+                &|r| r.reference_success.map_or(f64::NAN, |x| 100.0 * x),
+                0,
+            )
+        } else {
+            table(
+                "reference",
+                "Return of the BC reference before alignment (the diffusion or Gaussian-mixture policy each method starts from), mean ± std over seeds",
+                &|r| r.reference_return.unwrap_or(f64::NAN),
+                0,
+            )
+        },
     ];
     let mut inputs = vec![dir.join("experiment.toml")];
     inputs.extend(done.iter().map(|x| x.2.join("results.json")));
