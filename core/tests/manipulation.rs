@@ -166,3 +166,35 @@ fn the_scripted_lift_expert_lifts_the_cube() {
     // The states are robosuite's flattened MjSimState (time, qpos, qvel).
     assert_eq!(c.store.states.as_ref().unwrap().cols, 32);
 }
+
+#[test]
+fn can_square_and_transport_build_with_robomimic_low_dim_widths() {
+    // (task, observation width, action width): robomimic's low-dim widths.
+    let tasks = [
+        (EnvKind::Can, 23, 7),
+        (EnvKind::Square, 23, 7),
+        (EnvKind::Transport, 59, 14),
+    ];
+    let mut started = Vec::new();
+    for (kind, obs, act) in tasks {
+        let Some(mut opts) = options(kind) else {
+            return;
+        };
+        opts.horizon = 5;
+        started.push((WorkerEnv::spawn(&opts).expect("start"), kind, obs, act));
+    }
+    for (mut w, kind, obs, act) in started {
+        assert_eq!((w.obs_dim(), w.act_dim()), (obs, act), "{kind:?}");
+        assert_eq!(w.spec().obs_keys[0].0, "object", "{kind:?}");
+        let first = w.reset_seed(3).expect("reset");
+        assert_eq!(first.len(), obs);
+        for _ in 0..3 {
+            let s = w.step(&vec![0.0; act]).expect("step");
+            assert_eq!(
+                s.tasks_done,
+                Some(0),
+                "{kind:?}: no success from standing still"
+            );
+        }
+    }
+}
