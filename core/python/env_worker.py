@@ -97,12 +97,18 @@ class Robosuite:
     def spec(self):
         obs = self.env.reset()
         lo, hi = self.env.action_spec
+        m = self.env.sim.model
         return {
             "obs_keys": [[k, int(self.np.asarray(obs[self.key(k)]).size)] for k in self.keys],
             "act_dim": int(len(lo)),
             "tasks": 1,
             "env_args": self.env_args,
+            "bodies": [m.body_id2name(i) or f"body{i}" for i in range(m.nbody)],
+            "parents": [int(p) for p in m.body_parentid],
         }
+
+    def xpos(self):
+        return self.env.sim.data.xpos.ravel()
 
     @staticmethod
     def key(k):
@@ -145,13 +151,21 @@ class Kitchen:
         self.env_args = {"env_name": "FrankaKitchen-v1", "type": 3, "env_kwargs": {"tasks_to_complete": KITCHEN_TASKS}}
 
     def spec(self):
+        import mujoco
+
         obs, _ = self.env.reset(seed=0)
+        m = self.env.model
         return {
             "obs_keys": [["observation", int(obs["observation"].size)]],
             "act_dim": int(self.env.action_space.shape[0]),
             "tasks": len(KITCHEN_TASKS),
             "env_args": self.env_args,
+            "bodies": [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, i) or f"body{i}" for i in range(m.nbody)],
+            "parents": [int(p) for p in m.body_parentid],
         }
+
+    def xpos(self):
+        return self.env.data.xpos.ravel()
 
     def state(self):
         d = self.env.data
@@ -205,11 +219,11 @@ def main():
                 raise ValueError("send `make` first")
             elif op == "reset":
                 obs = env.reset(int(req["seed"]))
-                rep = {"ok": True, "obs": floats(obs), "state": floats(env.state())}
+                rep = {"ok": True, "obs": floats(obs), "state": floats(env.state()), "xpos": floats(env.xpos())}
             elif op == "step":
                 obs, reward, terminated, done = env.step(req["action"])
                 rep = {"ok": True, "obs": floats(obs), "reward": reward, "terminated": terminated,
-                       "tasks_done": done, "state": floats(env.state())}
+                       "tasks_done": done, "state": floats(env.state()), "xpos": floats(env.xpos())}
             else:
                 raise ValueError(f"unknown op {op!r}")
         except Exception as e:  # the Rust side turns this into a named error

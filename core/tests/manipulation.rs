@@ -53,6 +53,15 @@ fn lift_and_kitchen_workers_step_and_reset_reproducibly() {
         assert_eq!(ws[0].tasks(), Some(tasks));
         ws[0].reset_seed(1).expect("reset");
         assert_eq!(ws[0].state().len(), spec.state_dim);
+        // Bodies and their positions, for recordings.
+        let sk = ws[0].skeleton().expect("skeleton");
+        let pose = ws[0].pose().expect("pose");
+        assert_eq!(pose.bodies.len(), sk.bodies.len());
+        assert!(
+            sk.bodies.len() > 10 && sk.parents[0] == 0,
+            "{kind:?}: {:?}",
+            sk.bodies
+        );
         if kind == EnvKind::Lift {
             let keys: Vec<&str> = spec.obs_keys.iter().map(|k| k.0.as_str()).collect();
             assert_eq!(

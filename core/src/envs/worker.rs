@@ -84,6 +84,10 @@ pub struct WorkerSpec {
     pub state_dim: usize,
     /// The environment's construction arguments, in robomimic's `env_args` form.
     pub env_args: Value,
+    /// MuJoCo body names (world first) and parent bodies, for recordings.
+    pub bodies: Vec<String>,
+    /// Parent of each body.
+    pub parents: Vec<usize>,
 }
 
 /// One manipulation environment in a Python worker process.
@@ -96,6 +100,7 @@ pub struct WorkerEnv {
     spec: WorkerSpec,
     seed: Option<u64>,
     state: Vec<f64>,
+    xpos: Vec<[f64; 3]>,
     in_flight: bool,
 }
 
@@ -193,9 +198,12 @@ impl WorkerEnv {
                 tasks: 1,
                 state_dim: 0,
                 env_args: Value::Null,
+                bodies: Vec::new(),
+                parents: Vec::new(),
             },
             seed: None,
             state: Vec::new(),
+            xpos: Vec::new(),
             in_flight: false,
         })
     }
@@ -227,6 +235,7 @@ impl WorkerEnv {
         self.send("reset", &json!({"op": "reset", "seed": seed}))?;
         let rep = self.receive("reset")?;
         self.state = floats(&rep, "state").map_err(|r| self.failure("reset", r))?;
+        self.xpos = positions(&rep);
         floats(&rep, "obs").map_err(|r| self.failure("reset", r))
     }
 
@@ -320,6 +329,7 @@ impl WorkerEnv {
     fn parse_step(&mut self, rep: &Value) -> Result<Step, EnvError> {
         let obs = floats(rep, "obs").map_err(|r| self.failure("step", r))?;
         self.state = floats(rep, "state").map_err(|r| self.failure("step", r))?;
+        self.xpos = positions(rep);
         let reward = rep.get("reward").and_then(Value::as_f64);
         let terminated = rep.get("terminated").and_then(Value::as_bool);
         let done = rep.get("tasks_done").and_then(Value::as_u64);
@@ -349,6 +359,15 @@ fn floats(v: &Value, key: &str) -> Result<Vec<f64>, String> {
         .and_then(Value::as_array)
         .and_then(|a| a.iter().map(Value::as_f64).collect::<Option<Vec<f64>>>())
         .ok_or_else(|| format!("reply has no number array `{key}`"))
+}
+
+/// Body positions (`xpos`, flattened nbody × 3); empty when the reply has none.
+fn positions(v: &Value) -> Vec<[f64; 3]> {
+    floats(v, "xpos")
+        .unwrap_or_default()
+        .chunks_exact(3)
+        .map(|c| [c[0], c[1], c[2]])
+        .collect()
 }
 
 fn parse_spec(v: &Value) -> Result<WorkerSpec, String> {
@@ -383,6 +402,24 @@ fn parse_spec(v: &Value) -> Result<WorkerSpec, String> {
         tasks: num("tasks")? as u32,
         state_dim: num("state_dim")? as usize,
         env_args: v.get("env_args").cloned().unwrap_or(Value::Null),
+        bodies: v
+            .get("bodies")
+            .and_then(Value::as_array)
+            .map(|a| {
+                a.iter()
+                    .filter_map(|x| x.as_str().map(String::from))
+                    .collect()
+            })
+            .unwrap_or_default(),
+        parents: v
+            .get("parents")
+            .and_then(Value::as_array)
+            .map(|a| {
+                a.iter()
+                    .filter_map(|x| x.as_u64().map(|p| p as usize))
+                    .collect()
+            })
+            .unwrap_or_default(),
     })
 }
 
@@ -442,6 +479,24 @@ impl Env for WorkerEnv {
 
     fn state(&self) -> Vec<f64> {
         self.state.clone()
+    }
+
+    /// The model's bodies (no joint traces: the arm's joints are many and the bodies show them).
+    fn skeleton(&self) -> Option<super::Skeleton> {
+        (!self.spec.bodies.is_empty() && self.spec.bodies.len() == self.spec.parents.len()).then(
+            || super::Skeleton {
+                bodies: self.spec.bodies.clone(),
+                parents: self.spec.parents.clone(),
+                joints: Vec::new(),
+            },
+        )
+    }
+
+    fn pose(&self) -> Option<super::Pose> {
+        (self.xpos.len() == self.spec.bodies.len() && !self.xpos.is_empty()).then(|| super::Pose {
+            bodies: self.xpos.clone(),
+            joints: Vec::new(),
+        })
     }
 }
 
