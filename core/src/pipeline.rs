@@ -678,7 +678,20 @@ pub fn train_rounds(
     progress: &mut dyn FnMut(Progress<'_>),
 ) -> Result<Option<TrainResult>, PipelineError> {
     let env = env_of(cfg)?;
+    if cfg.data.rollouts > 0 && !cfg.data.labels.is_empty() {
+        return Err(PipelineError::Config(
+            "data.rollouts labels new rollouts with scripted annotators; it cannot be combined with data.labels (label files index the dataset)".into(),
+        ));
+    }
     let (store, data_path) = dataset(cfg, work, progress)?;
+    // Labels of the data itself are checked before the (slow) reference is trained.
+    let own_labels = if cfg.data.rollouts == 0 {
+        let (set, paths) = preferences(cfg, &store, work)?;
+        set.check_range(store_rows(&set, &store), &data_path)?;
+        Some((set, paths))
+    } else {
+        None
+    };
     let data_sha = sha256_file(&data_path).map_err(|e| crate::io::ReadError::io(&data_path, e))?;
     let method = cfg.align.method;
     let seed = cfg.align.seed;
@@ -691,23 +704,19 @@ pub fn train_rounds(
         work,
         progress,
     )?;
-    if cfg.data.rollouts > 0 && !cfg.data.labels.is_empty() {
-        return Err(PipelineError::Config(
-            "data.rollouts labels new rollouts with scripted annotators; it cannot be combined with data.labels (label files index the dataset)".into(),
-        ));
-    }
     // The trajectories that are labelled and aligned on: the data, or (the paper's protocol
     // for manipulation) rollouts of the reference trained on it.
-    let (store, data_path, data_sha, set, label_paths) = if cfg.data.rollouts > 0 {
-        let key = reference_key(cfg, &data_sha, method.gaussian(), seed);
-        let (ro, ro_path, ro_sha) = reference_rollouts(cfg, env, &reference, &key, work, progress)?;
-        let (set, paths) = preferences_of(cfg, &ro, Some(&ro_sha), work)?;
-        (ro, ro_path, ro_sha, set, paths)
-    } else {
-        let (set, paths) = preferences(cfg, &store, work)?;
-        (store, data_path, data_sha, set, paths)
+    let (store, data_path, data_sha, set, label_paths) = match own_labels {
+        Some((set, paths)) => (store, data_path, data_sha, set, paths),
+        None => {
+            let key = reference_key(cfg, &data_sha, method.gaussian(), seed);
+            let (ro, ro_path, ro_sha) =
+                reference_rollouts(cfg, env, &reference, &key, work, progress)?;
+            let (set, paths) = preferences_of(cfg, &ro, Some(&ro_sha), work)?;
+            set.check_range(store_rows(&set, &ro), &ro_path)?;
+            (ro, ro_path, ro_sha, set, paths)
+        }
     };
-    set.check_range(store_rows(&set, &store), &data_path)?;
     let bcc = reference.bc_config().clone();
     let (on, an) = match &reference {
         Reference::Diffusion(p) => (p.obs_norm.clone(), p.act_norm.clone()),
