@@ -100,9 +100,6 @@ pub fn datasets(cmd: DatasetsCmd) -> Result<()> {
     } = cmd;
     let env = env_kind(&env)?;
     if env.is_manipulation() || kind == "scripted" {
-        if env.is_manipulation() && kind == "random" {
-            return manip_random(env, steps, episodes, seed, batch.unwrap_or(2), &out);
-        }
         return scripted(
             env,
             &kind,
@@ -179,43 +176,7 @@ pub fn datasets(cmd: DatasetsCmd) -> Result<()> {
     Ok(())
 }
 
-/// `uapa datasets generate kitchen --kind random` (any manipulation task).
-fn manip_random(
-    env: EnvKind,
-    steps: usize,
-    episodes: Option<usize>,
-    seed: u64,
-    workers: usize,
-    out: &std::path::Path,
-) -> Result<()> {
-    if episodes.is_some() || steps == 0 {
-        bail!("with a manipulation task, set --steps (transitions, at least 1); --episodes is not supported");
-    }
-    let b = bar(steps as u64, "random");
-    let demos = uapa_core::demos::random(
-        &uapa_core::demos::ScriptedSpec {
-            env,
-            steps,
-            noise: Vec::new(),
-            seed,
-            workers,
-            horizon: None,
-        },
-        &mut |n| b.set_position(n as u64),
-    )?;
-    b.finish_and_clear();
-    uapa_core::demos::write(out, &demos)?;
-    let (_, n, ok) = demos.levels[0];
-    outln!(
-        "{}: {} transitions, {} episodes of random actions ({ok} of {n} complete episodes successful; robomimic layout)",
-        out.display(),
-        demos.store.len(),
-        demos.store.episodes.len()
-    );
-    Ok(())
-}
-
-/// `uapa datasets generate lift --kind scripted`.
+/// `uapa datasets generate lift --kind scripted`, or `--kind random` for any manipulation task.
 #[allow(clippy::too_many_arguments)]
 fn scripted(
     env: EnvKind,
@@ -227,7 +188,8 @@ fn scripted(
     noise: Vec<f64>,
     out: &std::path::Path,
 ) -> Result<()> {
-    if kind != "scripted" {
+    let random = kind == "random" && env.is_manipulation();
+    if kind != "scripted" && !random {
         bail!(
             "{} data come from a scripted expert or random actions: use --kind scripted or --kind random (got {kind:?})",
             env.d4rl_name()
@@ -237,7 +199,7 @@ fn scripted(
         bail!("--kind scripted is for manipulation tasks (lift); locomotion uses random, medium, medium-replay, expert or medium-expert");
     }
     if episodes.is_some() {
-        bail!("--episodes is not supported with --kind scripted: set --steps (transitions)");
+        bail!("--episodes is not supported for manipulation tasks: set --steps (transitions)");
     }
     if steps == 0 {
         bail!("--steps must be at least 1");
@@ -245,20 +207,33 @@ fn scripted(
     if let Some(bad) = noise.iter().find(|n| !n.is_finite() || **n < 0.0) {
         bail!("--noise levels must be finite and ≥ 0 (got {bad})");
     }
-    let b = bar(steps as u64, "demos");
-    let demos = uapa_core::demos::generate(
-        &uapa_core::demos::ScriptedSpec {
-            env,
-            steps,
-            noise,
-            seed,
-            workers,
-            horizon: None,
-        },
-        &mut |n| b.set_position(n as u64),
-    )?;
+    let b = bar(steps as u64, if random { "random" } else { "demos" });
+    let spec = uapa_core::demos::ScriptedSpec {
+        env,
+        steps,
+        noise,
+        seed,
+        workers,
+        horizon: None,
+    };
+    let mut tick = |n: usize| b.set_position(n as u64);
+    let demos = if random {
+        uapa_core::demos::random(&spec, &mut tick)?
+    } else {
+        uapa_core::demos::generate(&spec, &mut tick)?
+    };
     b.finish_and_clear();
     uapa_core::demos::write(out, &demos)?;
+    if random {
+        let (_, n, ok) = demos.levels[0];
+        outln!(
+            "{}: {} transitions, {} episodes of random actions ({ok} of {n} complete episodes successful; robomimic layout)",
+            out.display(),
+            demos.store.len(),
+            demos.store.episodes.len()
+        );
+        return Ok(());
+    }
     outln!(
         "{}: {} transitions, {} demonstrations (robomimic dataset)",
         out.display(),

@@ -147,15 +147,8 @@ pub fn generate(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<
         levels.push((noise, c.tasks_done.len(), successes));
         parts.push(c.store);
     }
-    let mut store = concat(parts);
-    store.obs_keys = keys;
-    for (i, ep) in store.episodes.iter_mut().enumerate() {
-        ep.name = Some(format!("demo_{i}"));
-    }
-    store
-        .metadata
-        .insert("generator".into(), "uapa scripted".into());
-    store.metadata.insert(
+    let mut demos = finish(parts, levels, keys, env_args, "scripted");
+    demos.store.metadata.insert(
         "noise_levels".into(),
         spec.noise
             .iter()
@@ -163,11 +156,7 @@ pub fn generate(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<
             .collect::<Vec<_>>()
             .join(","),
     );
-    Ok(Demos {
-        store,
-        levels,
-        env_args,
-    })
+    Ok(demos)
 }
 
 /// Stores one after the other (episodes renumbered).

@@ -18,6 +18,13 @@ fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
 }
 
+/// Runs uapa, which must fail with `needle` in its error output.
+fn fails_with(args: &[&str], needle: &str) {
+    let o = run(args);
+    assert!(!o.status.success(), "{args:?} succeeded");
+    assert!(text(&o.stderr).contains(needle), "{}", text(&o.stderr));
+}
+
 fn have_workers() -> bool {
     let py = std::env::var_os("UAPA_MANIP_PYTHON")
         .map(std::path::PathBuf::from)
@@ -29,81 +36,82 @@ fn have_workers() -> bool {
     ok
 }
 
+/// `datasets generate ENV GEN_ARGS` → `inspect --json` → `bc --steps BC_STEPS
+/// --eval-episodes 2`: the generator's stdout, the summary, bc's stdout and eval.json.
+fn generate_inspect_bc(
+    dir: &std::path::Path,
+    env: &str,
+    gen_args: &[&str],
+    bc_steps: &str,
+) -> (String, serde_json::Value, String, serde_json::Value) {
+    let ds = dir.join(format!("{env}.hdf5"));
+    let ds = ds.to_str().unwrap();
+    let mut args = vec!["datasets", "generate", env];
+    args.extend_from_slice(gen_args);
+    args.extend_from_slice(&["--out", ds]);
+    let o = run(&args);
+    let out = text(&o.stdout);
+    assert!(o.status.success(), "{}{}", out, text(&o.stderr));
+    let o = run(&["inspect", ds, "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("inspect --json");
+    let runs = dir.join("bc");
+    let runs = runs.to_str().unwrap();
+    let o = run(&[
+        "bc",
+        "--dataset",
+        ds,
+        "--env",
+        env,
+        "--steps",
+        bc_steps,
+        "--eval-episodes",
+        "2",
+        "--out",
+        runs,
+    ]);
+    let bc = text(&o.stdout);
+    assert!(o.status.success(), "{}{}", bc, text(&o.stderr));
+    let e = serde_json::from_slice(&std::fs::read(dir.join("bc/eval.json")).unwrap()).unwrap();
+    (out, v, bc, e)
+}
+
 #[test]
 fn scripted_lift_demos_train_a_policy_that_is_evaluated_by_success() {
     if !have_workers() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let ds = dir.path().join("lift.hdf5");
-    let o = run(&[
-        "datasets",
-        "generate",
+    let (out, v, bc, e) = generate_inspect_bc(
+        dir.path(),
         "lift",
-        "--kind",
-        "scripted",
-        "--steps",
-        "400",
-        "--noise",
-        "0,1",
-        "--out",
-        ds.to_str().unwrap(),
-    ]);
-    let out = text(&o.stdout);
-    assert!(o.status.success(), "{}{}", out, text(&o.stderr));
+        &["--kind", "scripted", "--steps", "400", "--noise", "0,1"],
+        "20",
+    );
     assert!(out.contains("400 transitions"), "{out}");
     // The noiseless expert succeeds; its demonstrations end at the success.
     assert!(out.contains("noise 0   :"), "{out}");
-
-    let o = run(&["inspect", ds.to_str().unwrap(), "--json"]);
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("inspect --json");
     assert_eq!(v["transitions"], 400);
     assert_eq!(v["obs_dim"], 19);
     assert_eq!(v["act_dim"], 7);
-
-    let runs = dir.path().join("bc");
-    let o = run(&[
-        "bc",
-        "--dataset",
-        ds.to_str().unwrap(),
-        "--env",
-        "lift",
-        "--steps",
-        "20",
-        "--eval-episodes",
-        "2",
-        "--out",
-        runs.to_str().unwrap(),
-    ]);
-    let out = text(&o.stdout);
-    assert!(o.status.success(), "{}{}", out, text(&o.stderr));
-    assert!(out.contains("2 episodes: success"), "{out}");
-    let e: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(runs.join("eval.json")).unwrap()).unwrap();
+    assert!(bc.contains("2 episodes: success"), "{bc}");
     assert_eq!(e["tasks"], 1);
     assert_eq!(e["tasks_done"].as_array().unwrap().len(), 2);
     let sr = e["success"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&sr));
     assert_eq!(e["normalised"].as_f64().unwrap(), 100.0 * sr);
 
-    // Locomotion kinds are refused for manipulation, and the reverse.
-    let o = run(&[
-        "datasets", "generate", "lift", "--kind", "medium", "--out", "x.hdf5",
-    ]);
-    assert!(!o.status.success());
-    assert!(
-        text(&o.stderr).contains("--kind scripted"),
-        "{}",
-        text(&o.stderr)
+    // A locomotion kind is refused for Lift; a task without a scripted expert says so.
+    fails_with(
+        &[
+            "datasets", "generate", "lift", "--kind", "medium", "--out", "x.hdf5",
+        ],
+        "--kind scripted",
     );
-    let o = run(&[
-        "datasets", "generate", "can", "--kind", "scripted", "--out", "x.hdf5",
-    ]);
-    assert!(!o.status.success());
-    assert!(
-        text(&o.stderr).contains("no scripted expert for can"),
-        "{}",
-        text(&o.stderr)
+    fails_with(
+        &[
+            "datasets", "generate", "can", "--kind", "scripted", "--out", "x.hdf5",
+        ],
+        "no scripted expert for can",
     );
 }
 
@@ -143,18 +151,15 @@ fn rollouts_of_the_reference_are_labelled_and_aligned_on() {
         base.replace("[data]\n", "[data]\nrollouts = 6\nlabels = [\"x.json\"]\n"),
     )
     .unwrap();
-    let o = run(&[
-        "train",
-        "--config",
-        bad.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(!o.status.success());
-    assert!(
-        text(&o.stderr).contains("cannot be combined with data.labels"),
-        "{}",
-        text(&o.stderr)
+    fails_with(
+        &[
+            "train",
+            "--config",
+            bad.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "cannot be combined with data.labels",
     );
 }
 
@@ -166,43 +171,16 @@ fn kitchen_random_data_train_and_evaluate_with_p1_to_p4() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let ds = dir.path().join("kitchen.hdf5");
-    let o = run(&[
-        "datasets",
-        "generate",
+    let (_, v, bc, e) = generate_inspect_bc(
+        dir.path(),
         "kitchen",
-        "--kind",
-        "random",
-        "--steps",
-        "300",
-        "--out",
-        ds.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
-    let o = run(&["inspect", ds.to_str().unwrap(), "--json"]);
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        &["--kind", "random", "--steps", "300"],
+        "10",
+    );
     assert_eq!(
         (v["obs_dim"].as_u64(), v["act_dim"].as_u64()),
         (Some(59), Some(9))
     );
-    let runs = dir.path().join("bc");
-    let o = run(&[
-        "bc",
-        "--dataset",
-        ds.to_str().unwrap(),
-        "--env",
-        "kitchen",
-        "--steps",
-        "10",
-        "--eval-episodes",
-        "2",
-        "--out",
-        runs.to_str().unwrap(),
-    ]);
-    let out = text(&o.stdout);
-    assert!(o.status.success(), "{}{}", out, text(&o.stderr));
-    assert!(out.contains("p1 ") && out.contains("p4 "), "{out}");
-    let e: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(runs.join("eval.json")).unwrap()).unwrap();
+    assert!(bc.contains("p1 ") && bc.contains("p4 "), "{bc}");
     assert_eq!(e["tasks"], 4);
 }
