@@ -202,11 +202,13 @@ Examples:
         #[arg(long, value_name = "HDF5")]
         dataset: Option<PathBuf>,
     },
-    /// Evaluate a trained policy in MuJoCo (receding-horizon chunks, DDIM sampling).
+    /// Evaluate a trained policy in MuJoCo or a manipulation worker (receding-horizon chunks,
+    /// DDIM sampling).
     #[command(after_help = "\
 Manipulation tasks (lift, can, square, transport, kitchen) run in Python workers (one per
-episode, in parallel; `make setup-manip`); an episode ends at its first success and the
-success rate is reported (Franka Kitchen also p1–p4: episodes with ≥ k sub-tasks done).
+episode, up to UAPA_EVAL_WORKERS = 20 at once; `make setup-manip`); an episode ends at its
+first success and the success rate is reported (Franka Kitchen also p1–p4: episodes with
+≥ k sub-tasks done).
 
 Examples:
   uapa eval runs/hopper-bc --env hopper --episodes 10 --seed 42

@@ -521,9 +521,20 @@ pub fn evaluate(
     evaluate_observed(policy, env, episodes, seed, &mut |_| {})
 }
 
-/// Manipulation episodes run at most this many at once (one worker process each); locomotion
-/// episodes all at once. Episode `k` always resets with the stream `seed + k`.
+/// Manipulation episodes run at most this many at once by default (one worker process
+/// each, ~440 MB for Lift); locomotion episodes all at once. Episode `k` always resets with
+/// the stream `seed + k`, but the diffusion noise is drawn per batch, so results depend on
+/// the batch size: change it (`UAPA_EVAL_WORKERS`) only together with the seeds you compare.
 pub const WORKER_BATCH: usize = 20;
+
+/// `$UAPA_EVAL_WORKERS`, else [`WORKER_BATCH`].
+pub fn worker_batch() -> usize {
+    std::env::var("UAPA_EVAL_WORKERS")
+        .ok()
+        .and_then(|s| s.parse::<usize>().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or(WORKER_BATCH)
+}
 
 /// [`evaluate`], showing `on_frame` every state of every episode (after reset and after each
 /// step, in step order), e.g. for recordings. The observer cannot change the rollout.
@@ -592,7 +603,7 @@ fn run_episodes(
     mut record: Option<&mut Vec<EpisodeRecord>>,
 ) -> Result<Evaluation, EnvError> {
     let batch = if env.is_manipulation() {
-        WORKER_BATCH
+        worker_batch()
     } else {
         episodes.max(1)
     };
