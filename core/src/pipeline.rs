@@ -614,6 +614,7 @@ pub fn reference_rollouts(
         std::fs::create_dir_all(work).map_err(|e| crate::io::ReadError::io(work, e))?;
         crate::datasets::write_d4rl(&p, &store, env)?;
     }
+    // Read back even when just written, so a fresh and a cached run align on the same data.
     let Loaded::Store { store, .. } = inspect::load(&p)? else {
         return Err(PipelineError::Config(format!(
             "{} is not a dataset",

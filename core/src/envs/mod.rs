@@ -142,7 +142,10 @@ pub struct Pose {
 /// Steps every environment with its action, in parallel where they run out of process.
 /// Results are in the order of `envs`; the first failure is returned after every started
 /// step was collected (so no worker is left with an unread reply).
-pub fn step_all(envs: &mut [&mut dyn Env], actions: &[&[f64]]) -> Result<Vec<Step>, EnvError> {
+pub fn step_all<E: Env + ?Sized>(
+    envs: &mut [&mut E],
+    actions: &[&[f64]],
+) -> Result<Vec<Step>, EnvError> {
     let mut started = Vec::with_capacity(envs.len());
     for (e, a) in envs.iter_mut().zip(actions) {
         started.push(e.step_start(a));

@@ -74,15 +74,48 @@ struct Slot<'e> {
     rows: EpisodeRows,
 }
 
+/// The rows of one recorded episode, column by column (also used by policy evaluation's
+/// rollout recording).
 #[derive(Default)]
-struct EpisodeRows {
-    obs: Vec<f32>,
-    next: Vec<f32>,
-    act: Vec<f32>,
-    rew: Vec<f32>,
-    term: Vec<bool>,
-    timeout: Vec<bool>,
-    state: Vec<f64>,
+pub(crate) struct EpisodeRows {
+    pub(crate) obs: Vec<f32>,
+    pub(crate) next: Vec<f32>,
+    pub(crate) act: Vec<f32>,
+    pub(crate) rew: Vec<f32>,
+    pub(crate) term: Vec<bool>,
+    pub(crate) timeout: Vec<bool>,
+    pub(crate) state: Vec<f64>,
+}
+
+impl EpisodeRows {
+    /// Episodes one after the other as a store.
+    pub(crate) fn into_store(
+        episodes: impl IntoIterator<Item = EpisodeRows>,
+        obs_dim: usize,
+        act_dim: usize,
+    ) -> TrajectoryStore {
+        let mut all = EpisodeRows::default();
+        for r in episodes {
+            all.obs.extend(r.obs);
+            all.next.extend(r.next);
+            all.act.extend(r.act);
+            all.rew.extend(r.rew);
+            all.term.extend(r.term);
+            all.timeout.extend(r.timeout);
+            all.state.extend(r.state);
+        }
+        TrajectoryStore::from_columns(
+            obs_dim,
+            act_dim,
+            all.obs,
+            all.next,
+            all.act,
+            all.rew,
+            all.term,
+            all.timeout,
+            all.state,
+        )
+    }
 }
 
 /// Rolls `policy` out in `spec.batch` environments in lockstep. Episode `k` always uses
@@ -163,26 +196,28 @@ pub fn collect_in(
     let mut actions: Vec<Vec<f64>> = vec![vec![0.0; act_dim]; slots.len()];
     let mut states: Vec<Vec<f64>> = vec![Vec::new(); slots.len()];
     while slots.iter().any(Option::is_some) {
-        // Start a step everywhere, then finish them: workers simulate in parallel.
-        let mut pending = Vec::with_capacity(slots.len());
         for (i, slot) in slots.iter_mut().enumerate() {
-            let Some(s) = slot.as_mut() else {
-                pending.push(None);
-                continue;
-            };
+            let Some(s) = slot.as_mut() else { continue };
             policy.act(&s.obs, &mut s.rng, &mut actions[i]);
             for a in actions[i].iter_mut() {
                 *a = a.clamp(-1.0, 1.0);
             }
             states[i] = s.env.state();
-            pending.push(Some(s.env.step_start(&actions[i])?));
         }
+        // Every running slot steps at once: workers simulate in parallel.
+        let mut steps = {
+            let (mut refs, mut acts) = (Vec::new(), Vec::new());
+            for (i, slot) in slots.iter_mut().enumerate() {
+                if let Some(s) = slot.as_mut() {
+                    refs.push(s.env.as_mut());
+                    acts.push(actions[i].as_slice());
+                }
+            }
+            super::step_all(&mut refs, &acts)?.into_iter()
+        };
         for (i, slot) in slots.iter_mut().enumerate() {
             let Some(s) = slot.as_mut() else { continue };
-            let step = match pending[i].take().expect("started") {
-                Some(step) => step,
-                None => s.env.step_finish()?,
-            };
+            let step = steps.next().expect("one step per running slot");
             s.t += 1;
             total += 1;
             if total.is_multiple_of(1000) {
@@ -254,23 +289,8 @@ pub fn collect_in(
             cut.push((k, r, ret));
         }
     }
-    let done = cut;
-    let (mut o, mut n, mut a, mut rw, mut te, mut to, mut st) =
-        (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
-    let mut returns = Vec::new();
-    for (_, r, ret) in done {
-        o.extend(r.obs);
-        n.extend(r.next);
-        a.extend(r.act);
-        rw.extend(r.rew);
-        te.extend(r.term);
-        to.extend(r.timeout);
-        st.extend(r.state);
-        if !ret.is_nan() {
-            returns.push(ret);
-        }
-    }
-    let store = TrajectoryStore::from_columns(obs_dim, act_dim, o, n, a, rw, te, to, st);
+    let returns: Vec<f64> = cut.iter().map(|c| c.2).filter(|r| !r.is_nan()).collect();
+    let store = EpisodeRows::into_store(cut.into_iter().map(|c| c.1), obs_dim, act_dim);
     Ok(Collected {
         store,
         returns,

@@ -502,16 +502,9 @@ impl Env for WorkerEnv {
 
 impl Drop for WorkerEnv {
     fn drop(&mut self) {
-        // Ask politely, then make sure: a worker must never outlive its environment.
-        if let Some(mut s) = self.stdin.take() {
-            let _ = s.write_all(b"{\"op\": \"close\"}\n");
-        }
-        for _ in 0..20 {
-            if matches!(self.child.try_wait(), Ok(Some(_))) {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
+        // A worker must never outlive its environment; it holds no files, so it is simply
+        // killed (closing stdin first, which alone would end it at its next read).
+        drop(self.stdin.take());
         self.kill();
     }
 }

@@ -21,6 +21,7 @@ use super::net::{EpsNet, EpsNetConfig, NetKind};
 use super::schedule::Schedule;
 use super::transformer::EpsTransformerConfig;
 use crate::envs::locomotion::EnvError;
+use crate::envs::rollout::EpisodeRows;
 use crate::envs::EnvKind;
 use crate::store::{Matrix, TrajectoryStore};
 
@@ -561,37 +562,8 @@ pub fn rollouts(
 ) -> Result<(Evaluation, TrajectoryStore), EnvError> {
     let mut rows = Vec::new();
     let e = run_episodes(policy, env, episodes, seed, &mut |_| {}, Some(&mut rows))?;
-    Ok((e, rows_to_store(rows)))
-}
-
-/// What one recorded episode holds.
-#[derive(Default)]
-struct EpisodeRecord {
-    obs: Vec<f32>,
-    next: Vec<f32>,
-    act: Vec<f32>,
-    rew: Vec<f32>,
-    state: Vec<f64>,
-    terminated: bool,
-}
-
-fn rows_to_store(rows: Vec<EpisodeRecord>) -> TrajectoryStore {
-    let first = rows.iter().find(|r| !r.rew.is_empty());
-    let width = |f: fn(&EpisodeRecord) -> usize| first.map_or(0, |r| f(r) / r.rew.len());
-    let (obs_dim, act_dim) = (width(|r| r.obs.len()), width(|r| r.act.len()));
-    let (mut o, mut nx, mut a, mut rw, mut te, mut to, mut st) =
-        (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
-    for r in rows {
-        let len = r.rew.len();
-        o.extend(r.obs);
-        nx.extend(r.next);
-        a.extend(r.act);
-        rw.extend(r.rew);
-        st.extend(r.state);
-        te.extend((0..len).map(|i| i + 1 == len && r.terminated));
-        to.extend((0..len).map(|i| i + 1 == len && !r.terminated));
-    }
-    TrajectoryStore::from_columns(obs_dim, act_dim, o, nx, a, rw, te, to, st)
+    let (obs_dim, act_dim) = (policy.obs_norm().lo.len(), policy.act_norm().lo.len());
+    Ok((e, EpisodeRows::into_store(rows, obs_dim, act_dim)))
 }
 
 fn run_episodes(
@@ -600,7 +572,7 @@ fn run_episodes(
     episodes: usize,
     seed: u64,
     on_frame: &mut dyn FnMut(crate::envs::Frame<'_>),
-    mut record: Option<&mut Vec<EpisodeRecord>>,
+    mut record: Option<&mut Vec<EpisodeRows>>,
 ) -> Result<Evaluation, EnvError> {
     let batch = if env.is_manipulation() {
         worker_batch()
@@ -646,7 +618,7 @@ fn run_chunk(
     episodes: usize,
     seed: u64,
     on_frame: &mut dyn FnMut(crate::envs::Frame<'_>),
-    record: Option<&mut Vec<EpisodeRecord>>,
+    record: Option<&mut Vec<EpisodeRows>>,
 ) -> Result<(Vec<f64>, Vec<u32>, Option<u32>), EnvError> {
     let cfg = policy.config();
     let (obs_norm, act_norm) = (policy.obs_norm(), policy.act_norm());
@@ -660,7 +632,7 @@ fn run_chunk(
         seed ^ (first as u64).wrapping_mul(0x0100_0000_01B3)
     };
     let mut envs = crate::envs::make_many(env, episodes)?;
-    let mut recs: Vec<EpisodeRecord> = (0..episodes).map(|_| EpisodeRecord::default()).collect();
+    let mut recs: Vec<EpisodeRows> = (0..episodes).map(|_| EpisodeRows::default()).collect();
     let mut hist: Vec<Vec<Vec<f64>>> = Vec::new();
     for (i, e) in envs.iter_mut().enumerate() {
         let k = first + i;
@@ -700,13 +672,15 @@ fn run_chunk(
         let per = cfg.horizon * act_dim;
         for j in 0..cfg.act_steps {
             let row = cfg.obs_steps - 1 + j;
-            // Start the step of every running episode, then collect them (workers run in
-            // parallel); frames are reported in episode order afterwards.
-            let mut started = Vec::new();
-            for (i, &k) in active.iter().enumerate() {
-                if done[k] {
-                    continue;
-                }
+            // (row of the sampled chunk, episode) of the episodes still running.
+            let running: Vec<(usize, usize)> = active
+                .iter()
+                .enumerate()
+                .filter(|&(_, &k)| !done[k])
+                .map(|(i, &k)| (i, k))
+                .collect();
+            let mut actions = Vec::with_capacity(running.len());
+            for &(i, k) in &running {
                 let a: Vec<f64> = (0..act_dim)
                     .map(|d| {
                         act_norm
@@ -721,13 +695,21 @@ fn run_chunk(
                     r.act.extend(a.iter().map(|&x| x as f32));
                     r.state.extend(envs[k].state());
                 }
-                started.push((k, envs[k].step_start(&a)?));
+                actions.push(a);
             }
-            for (k, st) in started {
-                let st = match st {
-                    Some(st) => st,
-                    None => envs[k].step_finish()?,
-                };
+            // Every running episode steps at once (workers in parallel); frames are reported
+            // in episode order afterwards.
+            let steps = {
+                let mut refs: Vec<_> = envs
+                    .iter_mut()
+                    .enumerate()
+                    .filter(|(k, _)| running.iter().any(|r| r.1 == *k))
+                    .map(|(_, e)| e.as_mut())
+                    .collect();
+                let acts: Vec<&[f64]> = actions.iter().map(Vec::as_slice).collect();
+                crate::envs::step_all(&mut refs, &acts)?
+            };
+            for ((_, k), st) in running.into_iter().zip(steps) {
                 returns[k] += st.reward;
                 on_frame(crate::envs::Frame {
                     episode: first + k,
@@ -740,9 +722,11 @@ fn run_chunk(
                 let succeeded = tasks.is_some_and(|n| best[k] >= n);
                 if record.is_some() {
                     let r = &mut recs[k];
+                    let end = st.terminated || succeeded;
                     r.next.extend(st.obs.iter().map(|&x| x as f32));
                     r.rew.push(st.reward as f32);
-                    r.terminated = st.terminated || succeeded;
+                    r.term.push(end);
+                    r.timeout.push(!end && t + 1 >= max);
                 }
                 hist[k].remove(0);
                 hist[k].push(st.obs);
