@@ -1,12 +1,12 @@
-//! `uapa train` and `uapa experiment`: thin layers over `uapa_core::pipeline` and
-//! `uapa_core::experiment` with progress bars.
+//! `uapa train` and `uapa experiment`: thin layers over `uapa_core::run::pipeline` and
+//! `uapa_core::run::experiment` with progress bars.
 
 use std::path::Path;
 
 use anyhow::{anyhow, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use uapa_core::experiment::{run_experiment_jobs, ExperimentConfig};
-use uapa_core::pipeline::{train_rounds, Progress, TrainConfig};
+use uapa_core::run::experiment::{run_experiment_jobs, ExperimentConfig};
+use uapa_core::run::pipeline::{train_rounds, Progress, TrainConfig};
 
 use crate::cli::{ExperimentArgs, ExperimentCmd, TrainArgs};
 
@@ -59,7 +59,7 @@ impl Bars {
 
 /// `uapa train`.
 pub fn train_cmd(a: TrainArgs) -> Result<()> {
-    uapa_core::backend::Backend::from_env()?.device()?;
+    uapa_core::policy::backend::Backend::from_env()?.device()?;
     // An experiment config works too: its grid keys are left out.
     let mut cfg = TrainConfig::from_file(&a.config)?;
     if let Some(m) = &a.method {
@@ -131,7 +131,7 @@ pub fn train_cmd(a: TrainArgs) -> Result<()> {
 
 /// `uapa experiment`.
 pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
-    use uapa_core::experiment::{collect, run_cell, status, CellState};
+    use uapa_core::run::experiment::{collect, run_cell, status, CellState};
     match a.action {
         Some(ExperimentCmd::Status { dir }) => {
             let st = status(&dir)?;
@@ -173,7 +173,7 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
             return Ok(());
         }
         Some(ExperimentCmd::RunCell { dir, cell }) => {
-            uapa_core::backend::Backend::from_env()?.device()?;
+            uapa_core::policy::backend::Backend::from_env()?.device()?;
             let r = run_cell(&dir, cell, &mut |p| {
                 if let Progress::Line(l) = p {
                     eprintln!("{l}");
@@ -194,16 +194,16 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
             "give --config <toml> and --out <dir> (or a subcommand: status, collect, run-cell)"
         );
     };
-    uapa_core::backend::Backend::from_env()?.device()?;
+    uapa_core::policy::backend::Backend::from_env()?.device()?;
     let cfg: ExperimentConfig = read_toml(config, "experiment config")?;
     let bars = Bars::new();
     if a.backend == "slurm" {
         let (cells, todo) =
-            uapa_core::experiment::prepare_experiment(&cfg, out, &mut |p| bars.on(p))?;
+            uapa_core::run::experiment::prepare_experiment(&cfg, out, &mut |p| bars.on(p))?;
         bars.bar.finish_and_clear();
         let exe = std::env::current_exe().context("locating the uapa binary for the job script")?;
-        let script = uapa_core::slurm::write_script(out, cells.len(), &exe, &cfg.slurm)?;
-        let id = uapa_core::slurm::submit(&script)?;
+        let script = uapa_core::run::slurm::write_script(out, cells.len(), &exe, &cfg.slurm)?;
+        let id = uapa_core::run::slurm::submit(&script)?;
         crate::outln!(
             "submitted job array {id} ({} cells, {} to run; script {}); follow it with `uapa experiment status {}`, then `uapa experiment collect {}`",
             cells.len(),
@@ -217,7 +217,7 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
     let jobs = a
         .jobs
-        .unwrap_or_else(uapa_core::experiment::default_jobs)
+        .unwrap_or_else(uapa_core::run::experiment::default_jobs)
         .max(1);
     let rec = crate::record::open(&a.record, "uapa experiment")?;
     let rows = run_experiment_jobs(&cfg, out, jobs, &mut |p| {

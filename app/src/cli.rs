@@ -470,7 +470,7 @@ Examples:
         #[arg(long)]
         batch: Option<usize>,
         /// Scripted kind only: noise levels on the expert's translation actions.
-        #[arg(long, value_delimiter = ',', default_values_t = uapa_core::demos::NOISE_LEVELS)]
+        #[arg(long, value_delimiter = ',', default_values_t = uapa_core::envs::demos::NOISE_LEVELS)]
         noise: Vec<f64>,
         /// Output HDF5 file.
         #[arg(long, value_name = "FILE")]

@@ -5,8 +5,9 @@ use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 use uapa_core::diagnostics::{self, tables, Options, Report};
-use uapa_core::inspect::{self, Loaded};
-use uapa_core::{frames, PreferenceSet};
+use uapa_core::io::inspect::{self, Loaded};
+use uapa_core::io::tables as table_files;
+use uapa_core::PreferenceSet;
 
 use crate::cli::DiagnoseArgs;
 use crate::out;
@@ -51,7 +52,7 @@ fn write_tables(set: &PreferenceSet, r: &Report, a: &DiagnoseArgs, out: &Path) -
     let put =
         |name: &str, df: polars::prelude::PolarsResult<polars::prelude::DataFrame>| -> Result<()> {
             let mut df = df?;
-            frames::write(&mut df, &out.join(name))?;
+            table_files::write(&mut df, &out.join(name))?;
             Ok(())
         };
     put("segments.parquet", tables::segments(r, a.mass))?;

@@ -4,12 +4,12 @@ use std::path::PathBuf;
 
 use anyhow::{anyhow, bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use uapa_core::annotators::{self, LabelSpec, Noise};
-use uapa_core::datasets::{self, Budget, DatasetKind, GenerateSpec, PolicySet};
 use uapa_core::envs::ars::ArsConfig;
+use uapa_core::envs::datasets::{self, Budget, DatasetKind, GenerateSpec, PolicySet};
 use uapa_core::envs::rollout::mean_std;
 use uapa_core::envs::EnvKind;
-use uapa_core::inspect::{self, Loaded};
+use uapa_core::io::inspect::{self, Loaded};
+use uapa_core::labels::annotators::{self, LabelSpec, Noise};
 
 use crate::cli::{DatasetsCmd, LabelArgs, PoliciesCmd};
 
@@ -208,7 +208,7 @@ fn scripted(
         bail!("--noise levels must be finite and ≥ 0 (got {bad})");
     }
     let b = bar(steps as u64, if random { "random" } else { "demos" });
-    let spec = uapa_core::demos::ScriptedSpec {
+    let spec = uapa_core::envs::demos::ScriptedSpec {
         env,
         steps,
         noise,
@@ -218,12 +218,12 @@ fn scripted(
     };
     let mut tick = |n: usize| b.set_position(n as u64);
     let demos = if random {
-        uapa_core::demos::random(&spec, &mut tick)?
+        uapa_core::envs::demos::random(&spec, &mut tick)?
     } else {
-        uapa_core::demos::generate(&spec, &mut tick)?
+        uapa_core::envs::demos::generate(&spec, &mut tick)?
     };
     b.finish_and_clear();
-    uapa_core::demos::write(out, &demos)?;
+    uapa_core::envs::demos::write(out, &demos)?;
     if random {
         let (_, n, ok) = demos.levels[0];
         outln!(

@@ -16,12 +16,13 @@ use anyhow::{bail, Result};
 use clap::Parser;
 
 use cli::{Cli, Command, Table};
-use uapa_core::frames;
-use uapa_core::inspect::{self, Loaded};
+use uapa_core::data::frames;
+use uapa_core::io::inspect::{self, Loaded};
 use uapa_core::io::labels;
+use uapa_core::io::tables;
 
 fn main() -> ExitCode {
-    uapa_core::backend::keep_freed_memory();
+    uapa_core::policy::backend::keep_freed_memory();
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
@@ -92,7 +93,7 @@ fn run(cli: Cli) -> Result<()> {
                     )
                 }
             };
-            frames::write(&mut df, &to)?;
+            tables::write(&mut df, &to)?;
             outln!(
                 "wrote {} rows × {} columns to {}",
                 df.height(),

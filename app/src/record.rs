@@ -6,7 +6,7 @@ use crate::cli::RecordArgs;
 
 /// The recorder of a command, or `None` without `--rerun` / `--rerun-spawn`.
 #[cfg(feature = "rerun")]
-pub type Recorder = uapa_core::record::Recorder;
+pub type Recorder = uapa_core::report::record::Recorder;
 
 /// Stand-in when the binary is built without the `rerun` feature: never constructed.
 #[cfg(not(feature = "rerun"))]
@@ -16,7 +16,7 @@ pub enum Recorder {}
 #[cfg(not(feature = "rerun"))]
 #[allow(missing_docs)]
 impl Recorder {
-    pub fn progress(&self, _: &uapa_core::pipeline::Progress<'_>) {
+    pub fn progress(&self, _: &uapa_core::run::pipeline::Progress<'_>) {
         match *self {}
     }
     pub fn bc_step(&self, _: usize, _: f64, _: f64) {
@@ -37,7 +37,7 @@ impl Recorder {
 /// now, before training starts.
 #[cfg(feature = "rerun")]
 pub fn open(a: &RecordArgs, application: &'static str) -> Result<Option<Recorder>> {
-    use uapa_core::record::{RecordOptions, Target};
+    use uapa_core::report::record::{RecordOptions, Target};
     let target = match (&a.rerun, a.rerun_spawn) {
         (Some(p), _) => Target::File(p.clone()),
         (None, true) => Target::Spawn,

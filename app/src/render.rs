@@ -2,8 +2,8 @@
 
 use std::fmt::Write;
 
-use uapa_core::inspect::{DatasetSummary, PrefSummary, Summary};
-use uapa_core::store::Spread;
+use uapa_core::data::store::Spread;
+use uapa_core::io::inspect::{DatasetSummary, PrefSummary, Summary};
 
 /// Renders a summary as aligned `key: value` lines.
 pub fn summary(s: &Summary) -> String {

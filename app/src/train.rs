@@ -6,9 +6,11 @@ use std::time::Instant;
 use anyhow::{anyhow, bail, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use uapa_core::envs::EnvKind;
-use uapa_core::inspect::{self, Loaded};
-use uapa_core::policy::bc::{evaluate_observed, lr_at, BcConfig, Trainer};
-use uapa_core::run::{Metric, RunDir, Status};
+use uapa_core::io::inspect::{self, Loaded};
+use uapa_core::policy::bc::Trainer;
+use uapa_core::policy::config::{lr_at, BcConfig};
+use uapa_core::policy::eval::evaluate_observed;
+use uapa_core::run::dir::{Metric, RunDir, Status};
 
 use crate::cli::{BcArgs, RecordArgs};
 
@@ -26,7 +28,7 @@ pub fn bc(a: BcArgs) -> Result<()> {
         bail!("{} has no transitions", a.dataset.display());
     }
     let cfg = bc_config(&a)?;
-    uapa_core::backend::Backend::from_env()?.device()?;
+    uapa_core::policy::backend::Backend::from_env()?.device()?;
     let rec = crate::record::open(&a.record, "uapa bc")?;
     let run = RunDir::create(&a.out)?;
     // As before the readers stopped hashing: empty when the dataset is not one file.
@@ -141,7 +143,7 @@ fn bc_config(a: &BcArgs) -> Result<BcConfig> {
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .map_err(|e| anyhow!("cannot read {}: {e}", p.display()))?;
-            uapa_core::config::from_toml::<BcConfig>(&text)
+            uapa_core::run::config::from_toml::<BcConfig>(&text)
                 .map_err(|e| anyhow!("{}: not a BC config: {e}", p.display()))?
         }
         None => BcConfig::new(),
@@ -207,7 +209,7 @@ fn eval_run(
 }
 
 /// `; p1 0.80; p2 …` for tasks with several sub-tasks (Franka Kitchen's p1–p4).
-fn kitchen_levels(e: &uapa_core::policy::bc::Evaluation) -> String {
+fn kitchen_levels(e: &uapa_core::policy::eval::Evaluation) -> String {
     match e.tasks {
         Some(n) if n > 1 => (1..=n)
             .map(|k| format!("; p{k} {:.2}", e.at_least(k).unwrap_or(0.0)))

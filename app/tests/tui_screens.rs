@@ -14,11 +14,11 @@ use uapa::tui::app::App;
 use uapa::tui::data::{RunView, Workspace};
 use uapa::tui::keys::KeyMap;
 use uapa::tui::ui;
+use uapa_core::data::prefs::{Group, GroupKind, IndexSpace, Segment, Vote};
+use uapa_core::data::store::{Matrix, TrajectoryStore};
 use uapa_core::diagnostics::Options;
-use uapa_core::labeling::LabelSession;
-use uapa_core::prefs::{Group, GroupKind, IndexSpace, Segment, Vote};
-use uapa_core::run::{Metric, RunDir, Status};
-use uapa_core::store::{Matrix, TrajectoryStore};
+use uapa_core::labels::session::LabelSession;
+use uapa_core::run::dir::{Metric, RunDir, Status};
 use uapa_core::PreferenceSet;
 
 /// 6 episodes × 40 rows, obs 3 (sin/cos waves with the episode's phase), act 2, reward

@@ -18,7 +18,7 @@ mod workloads;
 
 fn bench(c: &mut Criterion) {
     // As the `uapa` binary does.
-    uapa_core::backend::keep_freed_memory();
+    uapa_core::policy::backend::keep_freed_memory();
     let mut g = c.benchmark_group("align");
     g.sample_size(10);
     for (name, net, pairs) in [

@@ -84,7 +84,7 @@ fn job(name: &str, data: &Path) -> Result<Job, String> {
             )
         }
         "bc_step" => {
-            let device = uapa_core::backend::train_device();
+            let device = uapa_core::policy::backend::train_device();
             let mut model = transformer().init_seeded(&device, 1);
             let mut opt = AdamWConfig::new().init();
             let mut rng = ChaCha8Rng::seed_from_u64(2);
@@ -112,7 +112,7 @@ fn job(name: &str, data: &Path) -> Result<Job, String> {
                 .next()
                 .and_then(|b| b.parse().ok())
                 .ok_or("batch")?;
-            let plain = uapa_core::backend::device();
+            let plain = uapa_core::policy::backend::device();
             let net = cfg.init_seeded(&plain, 1);
             let s = Schedule::squared_cosine(100);
             let cond = Tensor::from_data(
@@ -208,7 +208,7 @@ fn main() {
     // freed buffers kept, every repetition after the first would reuse already-faulted
     // memory that neither a fresh process nor h5py gets.
     if args.first().map(String::as_str) != Some("load_1m") {
-        uapa_core::backend::keep_freed_memory();
+        uapa_core::policy::backend::keep_freed_memory();
     }
     let flag = |name: &str| {
         args.iter()

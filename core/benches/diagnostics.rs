@@ -11,7 +11,7 @@ use uapa_core::diagnostics::{diagnose, Options};
 
 mod workloads;
 
-fn synthetic(pairs: u64, groups: u16) -> uapa_core::prefs::PreferenceSet {
+fn synthetic(pairs: u64, groups: u16) -> uapa_core::data::prefs::PreferenceSet {
     workloads::vote_set(pairs, groups).0
 }
 

@@ -47,13 +47,13 @@ fn nets() -> Vec<(&'static str, EpsNetConfig, usize)> {
 
 fn bench(c: &mut Criterion) {
     // As the `uapa` binary does.
-    uapa_core::backend::keep_freed_memory();
+    uapa_core::policy::backend::keep_freed_memory();
     let mut g = c.benchmark_group("policy");
     g.sample_size(10);
     let s = Schedule::squared_cosine(100);
     let mut params = serde_json::Map::new();
     for (name, cfg, b) in nets() {
-        let device = uapa_core::backend::train_device();
+        let device = uapa_core::policy::backend::train_device();
         let mut model = cfg.init_seeded(&device, 1);
         params.insert(name.into(), model.num_params().into());
         let mut opt = AdamWConfig::new().init();
@@ -70,7 +70,7 @@ fn bench(c: &mut Criterion) {
         if name == "transformer_medium" {
             continue;
         }
-        let plain = uapa_core::backend::device();
+        let plain = uapa_core::policy::backend::device();
         let net = cfg.init_seeded(&plain, 1);
         for batch in [1usize, 64] {
             let cond = Tensor::from_data(

@@ -4,15 +4,16 @@
 
 mod common;
 
-use uapa_core::align::data::SegmentWindows;
 use uapa_core::align::method::{AlignConfig, Method, PriorKind};
 use uapa_core::align::protocol::{run_protocol, Event};
 use uapa_core::align::train::{Aligner, Reference};
-use uapa_core::annotators::{label, LabelSpec, Noise};
-use uapa_core::datasets::DatasetKind;
-use uapa_core::policy::bc::{train_bc, BcConfig};
+use uapa_core::data::prefs::PreferenceSet;
+use uapa_core::envs::datasets::DatasetKind;
+use uapa_core::labels::annotators::{label, LabelSpec, Noise};
+use uapa_core::policy::bc::train_bc;
+use uapa_core::policy::config::BcConfig;
 use uapa_core::policy::gmm::train_gmm;
-use uapa_core::prefs::PreferenceSet;
+use uapa_core::policy::segments::SegmentWindows;
 use uapa_core::TrajectoryStore;
 
 fn fixture() -> (TrajectoryStore, PreferenceSet) {

@@ -8,15 +8,15 @@ mod common;
 use proptest::prelude::*;
 use serde_json::Value;
 
+use uapa_core::data::prefs::{Group, GroupKind, IndexSpace, PreferenceSet, Segment, Vote};
 use uapa_core::diagnostics::agreement::{fleiss_kappa, krippendorff_alpha};
 use uapa_core::diagnostics::calibration::calibration;
 use uapa_core::diagnostics::dawid_skene::dawid_skene_counts;
 use uapa_core::diagnostics::margins::{pearson, ranks, regret_margins};
 use uapa_core::diagnostics::pairs::{entropy_bits, Majority};
 use uapa_core::diagnostics::{diagnose, BetaPosterior, Options};
-use uapa_core::inspect::{self, Detected};
+use uapa_core::io::inspect::{self, Detected};
 use uapa_core::io::labels;
-use uapa_core::prefs::{Group, GroupKind, IndexSpace, PreferenceSet, Segment, Vote};
 
 fn reference() -> Value {
     let p = concat!(

@@ -9,7 +9,8 @@ use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use uapa_core::policy::diffusion::{ddpm_loss, normal, q_sample, sample_ddim, sample_ddpm};
-use uapa_core::policy::mlp::{step_embedding, EpsMlp, EpsMlpConfig};
+use uapa_core::policy::layers::step_embedding;
+use uapa_core::policy::mlp::{EpsMlp, EpsMlpConfig};
 use uapa_core::policy::net::{EpsModel, EpsNet, EpsNetConfig};
 use uapa_core::policy::transformer::EpsTransformerConfig;
 use uapa_core::policy::Schedule;
@@ -166,9 +167,11 @@ fn training_is_deterministic_and_save_load_keeps_outputs() {
 /// well above the random policy (return ≈ 18).
 #[test]
 fn bc_quick_preset_trains_and_evaluates() {
-    use uapa_core::datasets::DatasetKind;
+    use uapa_core::envs::datasets::DatasetKind;
     use uapa_core::envs::EnvKind;
-    use uapa_core::policy::bc::{evaluate, lr_at, train_bc, BcConfig};
+    use uapa_core::policy::bc::train_bc;
+    use uapa_core::policy::config::{lr_at, BcConfig};
+    use uapa_core::policy::eval::evaluate;
     let g_store = common::hopper(DatasetKind::Medium, 5000, 42);
     let cfg = BcConfig::new().with_steps(300).with_warmup(30);
     assert!((lr_at(&cfg, 29) - 1e-3).abs() < 1e-12 && lr_at(&cfg, 299) < 1e-5);
@@ -200,7 +203,8 @@ fn resumed_transformer_training_repeats_the_loss_curve_exactly() {
 }
 
 fn check_resume(net: uapa_core::policy::net::NetKind) {
-    use uapa_core::policy::bc::{BcConfig, Trainer};
+    use uapa_core::policy::bc::Trainer;
+    use uapa_core::policy::config::BcConfig;
     let store = {
         let n = 400;
         let obs: Vec<f32> = (0..n * 3)
@@ -215,8 +219,8 @@ fn check_resume(net: uapa_core::policy::net::NetKind) {
         let tim = vec![false; n];
         let rewards = vec![0.0f32; n];
         uapa_core::TrajectoryStore {
-            observations: uapa_core::store::Matrix::new(n, 3, obs).unwrap(),
-            actions: uapa_core::store::Matrix::new(n, 2, act).unwrap(),
+            observations: uapa_core::data::store::Matrix::new(n, 3, obs).unwrap(),
+            actions: uapa_core::data::store::Matrix::new(n, 2, act).unwrap(),
             episodes: uapa_core::TrajectoryStore::episodes_from_flags(&term, &tim, Some(&rewards)),
             rewards: Some(rewards),
             terminals: term,

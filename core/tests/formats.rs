@@ -6,12 +6,12 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use uapa_core::inspect::{self, Detected};
+use uapa_core::data::prefs::{Group, GroupKind, IndexSpace, PreferenceSet, Segment, Vote};
+use uapa_core::data::store::{EpisodeEnd, Matrix};
 use uapa_core::io::d4rl::{self, FlagType, WriteOptions};
+use uapa_core::io::inspect::{self, Detected};
 use uapa_core::io::robomimic::{self, Variant};
 use uapa_core::io::ReadError;
-use uapa_core::prefs::{Group, GroupKind, IndexSpace, PreferenceSet, Segment, Vote};
-use uapa_core::store::{EpisodeEnd, Matrix};
 
 fn variants() -> Vec<WriteOptions> {
     let base = WriteOptions::default();
@@ -239,14 +239,14 @@ fn robomimic_rollout_without_obs() {
     );
     // A rollout of two episodes has one flagless run; split it as the writer would see it.
     store.episodes = vec![
-        uapa_core::store::Episode {
+        uapa_core::data::store::Episode {
             start: 0,
             len: 6,
             ret: None,
             end: EpisodeEnd::Partial,
             name: None,
         },
-        uapa_core::store::Episode {
+        uapa_core::data::store::Episode {
             start: 6,
             len: 4,
             ret: None,

@@ -3,14 +3,14 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-use uapa_core::annotators::{label, LabelSpec, Noise};
-use uapa_core::datasets::{generate, Budget, DatasetKind, GenerateSpec, PolicySet};
+use uapa_core::data::prefs::Vote;
+use uapa_core::data::store::{EpisodeEnd, TrajectoryStore};
 use uapa_core::envs::ars::train;
+use uapa_core::envs::datasets::{generate, Budget, DatasetKind, GenerateSpec, PolicySet};
 use uapa_core::envs::rollout::{collect, CollectSpec, RandomPolicy};
 use uapa_core::envs::{EnvKind, LocomotionConfig};
 use uapa_core::io::d4rl;
-use uapa_core::prefs::Vote;
-use uapa_core::store::{EpisodeEnd, TrajectoryStore};
+use uapa_core::labels::annotators::{label, LabelSpec, Noise};
 
 fn committed(env: &str) -> PolicySet {
     let p =
@@ -64,7 +64,7 @@ fn quick(
     kind: DatasetKind,
     steps: usize,
     batch: usize,
-) -> uapa_core::datasets::Generated {
+) -> uapa_core::envs::datasets::Generated {
     let p = committed(env.d4rl_name());
     let pol = (kind != DatasetKind::Random).then_some(&p);
     generate(
@@ -225,7 +225,7 @@ fn labelled(
     pairs: usize,
 ) -> (
     uapa_core::PreferenceSet,
-    uapa_core::annotators::LabelStats,
+    uapa_core::labels::annotators::LabelStats,
     TrajectoryStore,
 ) {
     let g = quick(EnvKind::Hopper, DatasetKind::MediumReplay, 6000, 4);
@@ -246,7 +246,7 @@ fn labelled(
 /// preference set and the dataset (not from the labeller's own bookkeeping).
 fn measured_reversal(set: &uapa_core::PreferenceSet, store: &TrajectoryStore) -> (f64, u64, u64) {
     let r = store.rewards.as_ref().unwrap();
-    let ret = |s: uapa_core::prefs::Segment| {
+    let ret = |s: uapa_core::data::prefs::Segment| {
         r[s.start as usize..(s.start + s.len as u64) as usize]
             .iter()
             .map(|&x| x as f64)

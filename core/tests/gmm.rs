@@ -148,9 +148,10 @@ fn two_components_recover_two_modes() {
 /// BC of the mixture policy on generated Hopper data beats the random policy (≈ 18).
 #[test]
 fn gmm_bc_trains_and_evaluates_on_hopper() {
-    use uapa_core::datasets::DatasetKind;
+    use uapa_core::envs::datasets::DatasetKind;
     use uapa_core::envs::EnvKind;
-    use uapa_core::policy::bc::{evaluate, BcConfig};
+    use uapa_core::policy::config::BcConfig;
+    use uapa_core::policy::eval::evaluate;
     use uapa_core::policy::gmm::train_gmm;
     let g_store = common::hopper(DatasetKind::Medium, 5000, 42);
     let cfg = BcConfig::new().with_steps(300).with_warmup(30);

@@ -1,11 +1,11 @@
 //! The Beta prior network f_ξ: trained by the ELBO on segments whose content tells their
 //! vote record apart, it reaches each record's conjugate posterior Beta(1 + w, 1 + l).
 
-use uapa_core::align::data::SegmentWindows;
-use uapa_core::policy::bc::Normalizer;
-use uapa_core::prefs::{Group, GroupKind, IndexSpace, PreferenceSet, Segment, Vote};
+use uapa_core::data::prefs::{Group, GroupKind, IndexSpace, PreferenceSet, Segment, Vote};
+use uapa_core::data::store::Matrix;
+use uapa_core::policy::segments::SegmentWindows;
+use uapa_core::policy::windows::Normalizer;
 use uapa_core::prior::model::{predict_prior, train_prior, BetaPriorConfig, PriorTrainConfig};
-use uapa_core::store::Matrix;
 use uapa_core::TrajectoryStore;
 
 /// 8 episodes of 10 steps; episode k's observations are constant at its class value.

@@ -4,10 +4,10 @@
 
 mod common;
 
-use uapa_core::inspect::{self, Detected, Summary};
+use uapa_core::data::prefs::{IndexSpace, PreferenceSet};
+use uapa_core::io::inspect::{self, Detected, Summary};
 use uapa_core::io::labels::{self, ImportOptions, LabelFormat};
 use uapa_core::io::robomimic::{self, Variant};
-use uapa_core::prefs::{IndexSpace, PreferenceSet};
 
 /// (folder, first, second, tie) for the Uni-RLHF crowd labels.
 const CROWD: &[(&str, u64, u64, u64)] = &[

@@ -10,7 +10,7 @@ fn net() -> EpsTransformer {
         .with_heads(4)
         .with_layers(2)
         .with_ff(64);
-    uapa_core::policy::net::init_seeded(&Device::flex(), 5, || cfg.init(&Device::flex()))
+    uapa_core::policy::layers::init_seeded(&Device::flex(), 5, || cfg.init(&Device::flex()))
 }
 
 fn run(m: &EpsTransformer, noisy: &[f32], cond: &[f32]) -> Vec<f32> {

@@ -3,8 +3,8 @@
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
+use uapa_core::data::store::{Matrix, TrajectoryStore};
 use uapa_core::io::d4rl;
-use uapa_core::store::{Matrix, TrajectoryStore};
 
 mod common;
 

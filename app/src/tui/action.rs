@@ -1,8 +1,8 @@
 //! Everything that can change the UI's state. Keys become actions; background jobs send
 //! actions back; only [`crate::tui::app::App::update`] applies them.
 
+use uapa_core::data::prefs::{PreferenceSet, Vote};
 use uapa_core::diagnostics::Report;
-use uapa_core::prefs::{PreferenceSet, Vote};
 
 /// The screens, in tab order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

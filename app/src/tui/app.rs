@@ -9,9 +9,10 @@ use std::sync::mpsc::Sender;
 
 use polars::prelude::{Column, DataFrame};
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
-use uapa_core::labeling::LabelSession;
-use uapa_core::prefs::Vote;
-use uapa_core::{diagnostics, frames};
+use uapa_core::data::prefs::Vote;
+use uapa_core::diagnostics;
+use uapa_core::io::tables;
+use uapa_core::labels::session::LabelSession;
 
 use super::action::{Action, PromptKind, Screen};
 use super::data::{Columns, Workspace};
@@ -389,14 +390,14 @@ impl App {
             _ => (&self.ws.rows, &self.trajectories.view.order),
         };
         let mut df = frame(t, order)?;
-        frames::write(&mut df, path)?;
+        tables::write(&mut df, path)?;
         Ok(df.height())
     }
 
     /// Runs one labelling step; true when it succeeded.
     fn label_step(
         &mut self,
-        f: impl FnOnce(&mut LabelSession) -> Result<String, uapa_core::labeling::LabelError>,
+        f: impl FnOnce(&mut LabelSession) -> Result<String, uapa_core::labels::session::LabelError>,
     ) -> bool {
         let Some(s) = &mut self.label.session else {
             self.status = "labelling needs a preference set file: open one (or pass --save)".into();

@@ -8,9 +8,9 @@ use std::sync::Arc;
 use anyhow::{bail, Result};
 use uapa_core::diagnostics::posteriors::{SegmentPosterior, TrajectoryPosterior};
 use uapa_core::diagnostics::{self, BetaPosterior, Options, Report};
-use uapa_core::follow::{self, EvalSummary, MetricsTail, RunInputs};
-use uapa_core::inspect::{self, Detected, Loaded};
-use uapa_core::run::{Metric, Status};
+use uapa_core::io::inspect::{self, Detected, Loaded};
+use uapa_core::run::dir::{Metric, Status};
+use uapa_core::run::follow::{self, EvalSummary, MetricsTail, RunInputs};
 use uapa_core::{PreferenceSet, TrajectoryStore};
 
 /// A table the generic [`super::view::TableView`] can filter, sort and page.

@@ -22,7 +22,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use ratatui::crossterm::event::{self, Event, KeyEventKind};
 use uapa_core::diagnostics::Options;
-use uapa_core::labeling::LabelSession;
+use uapa_core::labels::session::LabelSession;
 
 use action::Action;
 use app::{App, Job};
@@ -128,8 +128,8 @@ pub fn prepare(a: &TuiArgs) -> Result<App> {
 
 fn is_prefset(p: &std::path::Path) -> bool {
     matches!(
-        uapa_core::inspect::detect(p),
-        Ok(uapa_core::inspect::Detected::PrefSet)
+        uapa_core::io::inspect::detect(p),
+        Ok(uapa_core::io::inspect::Detected::PrefSet)
     )
 }
 

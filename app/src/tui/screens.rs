@@ -598,9 +598,9 @@ impl Component for Groups {
                     .groups
                     .get(g.group as usize)
                     .map_or("", |x| match x.kind {
-                        uapa_core::prefs::GroupKind::Human => "human",
-                        uapa_core::prefs::GroupKind::Scripted => "scripted",
-                        uapa_core::prefs::GroupKind::Simulated => "simulated",
+                        uapa_core::data::prefs::GroupKind::Human => "human",
+                        uapa_core::data::prefs::GroupKind::Scripted => "scripted",
+                        uapa_core::data::prefs::GroupKind::Simulated => "simulated",
                     });
                 let row = Row::new(vec![
                     g.name.clone(),
@@ -846,7 +846,7 @@ impl Component for Training {
 #[derive(Debug, Default)]
 pub struct Label {
     /// The labelling session, when a writable preference set is open.
-    pub session: Option<uapa_core::labeling::LabelSession>,
+    pub session: Option<uapa_core::labels::session::LabelSession>,
     /// First observation dimension shown.
     pub obs_dim: usize,
     /// First action dimension shown.
@@ -860,7 +860,7 @@ pub struct Label {
 impl Label {
     /// The label screen over `session`, with its key line from `keys`.
     pub fn new(
-        session: Option<uapa_core::labeling::LabelSession>,
+        session: Option<uapa_core::labels::session::LabelSession>,
         keys: &super::keys::KeyMap,
     ) -> Self {
         use super::keys::Cmd;

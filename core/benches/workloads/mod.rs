@@ -12,13 +12,14 @@ use std::path::Path;
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use uapa_core::align::data::SegmentWindows;
 use uapa_core::align::method::{AlignConfig, Method, PriorKind};
 use uapa_core::align::train::{Aligner, Reference};
-use uapa_core::policy::bc::{BcConfig, Trainer};
+use uapa_core::data::prefs::{Group, GroupKind, IndexSpace, PreferenceSet, Segment, Vote};
+use uapa_core::data::store::{Matrix, TrajectoryStore};
+use uapa_core::policy::bc::Trainer;
+use uapa_core::policy::config::BcConfig;
 use uapa_core::policy::net::NetKind;
-use uapa_core::prefs::{Group, GroupKind, IndexSpace, PreferenceSet, Segment, Vote};
-use uapa_core::store::{Matrix, TrajectoryStore};
+use uapa_core::policy::segments::SegmentWindows;
 
 /// Observation width O.
 pub const O: usize = 17;

@@ -4,13 +4,14 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::data::{counts_in_rounds, round_pairs, SegmentWindows};
+use super::data::{counts_in_rounds, round_pairs};
 use super::method::{AlignConfig, PriorKind, PriorVariant};
 use super::train::{Aligner, NonFinite, Reference, Terms};
+use crate::data::prefs::PreferenceSet;
 use crate::envs::locomotion::EnvError;
 use crate::envs::EnvKind;
-use crate::policy::bc::Evaluation;
-use crate::prefs::PreferenceSet;
+use crate::policy::eval::Evaluation;
+use crate::policy::segments::SegmentWindows;
 use crate::prior::comparator::{fit_comparator, ComparatorConfig};
 use crate::prior::model::{
     predict_prior, train_prior, BetaPriorConfig, BetaPriorNet, PriorTrainConfig,
@@ -104,7 +105,7 @@ pub fn prior_net(cfg: &AlignConfig, data: &SegmentWindows) -> BetaPriorNet {
         .with_width(cfg.prior_width)
         .with_heads(cfg.prior_heads)
         .with_layers(cfg.prior_layers)
-        .init_seeded(&crate::backend::device(), cfg.seed ^ 0xB7A)
+        .init_seeded(&crate::policy::backend::device(), cfg.seed ^ 0xB7A)
 }
 
 /// Estimates the per-segment prior for `round`; `prev` carries the ELBO network across

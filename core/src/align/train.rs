@@ -10,13 +10,14 @@ use burn::tensor::{Device, Int, Tensor, TensorData};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::data::{Discount, SegmentWindows};
 use super::loss::{diffusion_advantage, likelihood_advantage, mle_loss, prior_loss, AbarEstimator};
 use super::method::AlignConfig;
-use crate::policy::bc::{BcConfig, DiffusionPolicy};
+use crate::policy::bc::DiffusionPolicy;
+use crate::policy::config::BcConfig;
 use crate::policy::diffusion::{normal, q_sample};
 use crate::policy::gmm::{GmmNet, GmmPolicy};
 use crate::policy::net::{EpsModel, EpsNet};
+use crate::policy::segments::{Discount, SegmentWindows};
 use crate::policy::Schedule;
 
 /// A reference policy to align.
@@ -31,41 +32,46 @@ pub enum Reference {
 }
 
 impl Reference {
-    /// Rolls the policy out in MuJoCo (see [`crate::policy::bc::evaluate`]).
+    /// Rolls the policy out in MuJoCo (see [`crate::policy::eval::evaluate`]).
     pub fn evaluate(
         &self,
         env: crate::envs::EnvKind,
         episodes: usize,
         seed: u64,
-    ) -> Result<crate::policy::bc::Evaluation, crate::envs::locomotion::EnvError> {
+    ) -> Result<crate::policy::eval::Evaluation, crate::envs::locomotion::EnvError> {
         self.evaluate_observed(env, episodes, seed, &mut |_| {})
     }
 
     /// [`Reference::evaluate`], showing every state to `on_frame`
-    /// (see [`crate::policy::bc::evaluate_observed`]).
+    /// (see [`crate::policy::eval::evaluate_observed`]).
     pub fn evaluate_observed(
         &self,
         env: crate::envs::EnvKind,
         episodes: usize,
         seed: u64,
         on_frame: &mut dyn FnMut(crate::envs::Frame<'_>),
-    ) -> Result<crate::policy::bc::Evaluation, crate::envs::locomotion::EnvError> {
-        use crate::policy::bc::evaluate_observed;
+    ) -> Result<crate::policy::eval::Evaluation, crate::envs::locomotion::EnvError> {
+        use crate::policy::eval::evaluate_observed;
         match self {
             Reference::Diffusion(p) => evaluate_observed(p, env, episodes, seed, on_frame),
             Reference::Gmm(p) => evaluate_observed(p, env, episodes, seed, on_frame),
         }
     }
 
-    /// Recorded episodes of the policy (see [`crate::policy::bc::rollouts`]).
+    /// Recorded episodes of the policy (see [`crate::policy::eval::rollouts`]).
     pub fn rollouts(
         &self,
         env: crate::envs::EnvKind,
         episodes: usize,
         seed: u64,
-    ) -> Result<(crate::policy::bc::Evaluation, crate::store::TrajectoryStore), crate::envs::EnvError>
-    {
-        use crate::policy::bc::rollouts;
+    ) -> Result<
+        (
+            crate::policy::eval::Evaluation,
+            crate::data::store::TrajectoryStore,
+        ),
+        crate::envs::EnvError,
+    > {
+        use crate::policy::eval::rollouts;
         match self {
             Reference::Diffusion(p) => rollouts(p, env, episodes, seed),
             Reference::Gmm(p) => rollouts(p, env, episodes, seed),
@@ -345,8 +351,8 @@ impl Aligner {
     /// y = share of votes for the first)).
     pub fn train_step(&mut self, pairs: &[(usize, usize, f32)]) -> Result<Terms, NonFinite> {
         let cfg = self.config.clone();
-        let device = crate::backend::train_device();
-        let plain = crate::backend::device();
+        let device = crate::policy::backend::train_device();
+        let plain = crate::policy::backend::device();
         let mut rng = self.rng(0xA11);
         let b = cfg.batch.min(pairs.len()).max(1);
         let picked: Vec<(usize, usize, f32)> = (0..b)
@@ -431,7 +437,7 @@ impl Aligner {
     /// A(τ) of every segment under the current θ (no gradient), one noise draw per window
     /// from `seed`, averaged over `draws` draws.
     pub fn advantages(&self, seed: u64, draws: usize) -> Vec<f64> {
-        let plain = crate::backend::device();
+        let plain = crate::policy::backend::device();
         let mut out = vec![0.0; self.data.segments];
         let ids: Vec<usize> = (0..self.data.segments).collect();
         let frozen = self.frozen();

@@ -6,7 +6,7 @@
 use serde::Serialize;
 
 use super::pairs::{flipped, ByPair, Majority, PairStats};
-use crate::prefs::PreferenceSet;
+use crate::data::prefs::PreferenceSet;
 
 /// Fleiss' κ over items given as category counts. Items may have different numbers of
 /// ratings (the usual generalisation: per-item agreement P_i averaged over items with at

@@ -11,7 +11,7 @@
 use serde::Serialize;
 
 use super::pairs::ByPair;
-use crate::prefs::PreferenceSet;
+use crate::data::prefs::PreferenceSet;
 
 /// Additive smoothing of confusion counts (keeps every log finite).
 pub const SMOOTHING: f64 = 0.01;

@@ -5,7 +5,7 @@
 use serde::Serialize;
 
 use super::pairs::{Majority, PairStats};
-use crate::prefs::PreferenceSet;
+use crate::data::prefs::PreferenceSet;
 
 /// Margin of one pair.
 #[derive(Debug, Clone, PartialEq, Serialize)]

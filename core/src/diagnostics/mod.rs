@@ -28,8 +28,8 @@ pub use options::{Options, OptionsError, Validated};
 
 use serde::Serialize;
 
-use crate::prefs::PreferenceSet;
-use crate::store::TrajectoryStore;
+use crate::data::prefs::PreferenceSet;
+use crate::data::store::TrajectoryStore;
 
 /// Dawid–Skene stopping rule used by [`diagnose`] (relative log-likelihood gain).
 pub const DS_TOL: f64 = 1e-7;

@@ -2,7 +2,7 @@
 
 use std::collections::BTreeMap;
 
-use crate::prefs::PreferenceSet;
+use crate::data::prefs::PreferenceSet;
 
 /// How votes are counted. Defaults: prior Beta(1, 1) (the paper's α0 = β0 = 1), a tie
 /// counts half a win and half a loss for both segments, every group and round weighs 1,

@@ -5,7 +5,7 @@ use serde::Serialize;
 
 use super::beta::BetaPosterior;
 use super::options::Validated;
-use crate::prefs::{PreferenceSet, Votes};
+use crate::data::prefs::{PreferenceSet, Votes};
 
 /// The winning category of a vote tally.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

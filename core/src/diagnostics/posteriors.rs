@@ -8,8 +8,8 @@ use serde::Serialize;
 
 use super::beta::BetaPosterior;
 use super::options::Validated;
-use crate::prefs::{IndexSpace, PreferenceSet};
-use crate::store::TrajectoryStore;
+use crate::data::prefs::{IndexSpace, PreferenceSet};
+use crate::data::store::TrajectoryStore;
 
 /// Posterior of one segment.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -108,7 +108,7 @@ pub fn index_rows(set: &PreferenceSet, store: &TrajectoryStore) -> Option<Vec<us
 pub fn segment_rows(
     index: Option<&[usize]>,
     store_len: usize,
-    seg: crate::prefs::Segment,
+    seg: crate::data::prefs::Segment,
 ) -> Option<Vec<usize>> {
     let (a, b) = (seg.start as usize, seg.start as usize + seg.len as usize);
     match index {

@@ -14,7 +14,7 @@ use statrs::function::gamma::ln_gamma;
 use super::beta::BetaPosterior;
 use super::options::Validated;
 use super::pairs::{ByPair, Majority};
-use crate::prefs::PreferenceSet;
+use crate::data::prefs::PreferenceSet;
 
 /// One suspect (pair, group) label.
 #[derive(Debug, Clone, PartialEq, Serialize)]

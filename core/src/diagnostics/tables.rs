@@ -5,8 +5,8 @@ use polars::prelude::*;
 
 use super::beta::BetaPosterior;
 use super::Report;
-use crate::frames::pair_segment_columns;
-use crate::prefs::PreferenceSet;
+use crate::data::frames::pair_segment_columns;
+use crate::data::prefs::PreferenceSet;
 
 /// `rank, pair, a_start, b_start, len` for a ranked list of pairs.
 fn ranked_pair_columns(set: &PreferenceSet, pairs: &[u32]) -> Vec<Column> {

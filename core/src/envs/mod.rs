@@ -1,10 +1,25 @@
 //! Environments: MuJoCo locomotion with gymnasium's v5 semantics, the manipulation tasks
-//! driven in Python worker processes ([`worker`]), and the `Env` trait both implement.
+//! driven in Python worker processes ([`worker`]), the `Env` trait both implement, and the
+//! data made by running them.
+//!
+//! | module | holds |
+//! |---|---|
+//! | [`sim`] | the MuJoCo link (mujoco-rs) |
+//! | [`locomotion`], [`worker`] | HalfCheetah / Hopper in-process; robosuite and Franka Kitchen in worker processes |
+//! | [`rollout`] | episodes collected into a trajectory store |
+//! | [`ars`], [`scripted`] | behaviour policies: ARS checkpoints, scripted manipulation experts |
+//! | [`datasets`] | generated D4RL-kind datasets (random … medium-expert) |
+//! | [`demos`] | graded scripted demonstrations written as robomimic datasets |
+//!
+//! May import: [`crate::data`] and [`crate::io`].
 
 pub mod ars;
+pub mod datasets;
+pub mod demos;
 pub mod locomotion;
 pub mod rollout;
 pub mod scripted;
+pub mod sim;
 pub mod worker;
 
 use std::path::PathBuf;

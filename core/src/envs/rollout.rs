@@ -8,7 +8,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::{Env, EnvError, Locomotion, LocomotionConfig};
-use crate::store::TrajectoryStore;
+use crate::data::store::TrajectoryStore;
 
 /// Maps observations to actions.
 pub trait Policy {

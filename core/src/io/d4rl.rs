@@ -18,7 +18,7 @@ use hdf5::Group;
 
 use super::error::{ReadError, ReadResult};
 use super::h5;
-use crate::store::{Matrix, Provenance, TrajectoryStore};
+use crate::data::store::{Matrix, Provenance, TrajectoryStore};
 
 /// Episode length D4RL assumes for gym-mujoco v0 files that lack `timeouts`.
 pub const DEFAULT_MAX_EPISODE_STEPS: usize = 1000;

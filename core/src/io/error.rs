@@ -127,6 +127,9 @@ pub enum ReadError {
         /// What the library said.
         reason: String,
     },
+    /// The preference sets read could not be combined (merging, groups).
+    #[error(transparent)]
+    Pref(#[from] crate::data::prefs::PrefError),
 }
 
 fn fmt_found(found: &Option<String>) -> String {

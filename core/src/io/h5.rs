@@ -7,7 +7,7 @@ use hdf5::types::{FixedAscii, FloatSize, TypeDescriptor, VarLenAscii, VarLenUnic
 use hdf5::{Dataset, File, Group, Location};
 
 use super::error::{ReadError, ReadResult};
-use crate::store::Matrix;
+use crate::data::store::Matrix;
 
 /// HDF5's format signature; the superblock sits at offset 0, 512, 1024, 2048…
 const SIGNATURE: &[u8; 8] = b"\x89HDF\r\n\x1a\n";

@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 use super::error::{ReadError, ReadResult};
 use super::pickle::{self, NdArray, Value};
-use crate::prefs::{Group, GroupKind, IndexSpace, PreferenceSet, Segment, SourceFile, Vote};
+use crate::data::prefs::{Group, GroupKind, IndexSpace, PreferenceSet, Segment, SourceFile, Vote};
 
 /// Preference Transformer's default query (segment) length for D4RL tasks.
 pub const PT_DEFAULT_QUERY_LEN: u32 = 100;

@@ -1,14 +1,28 @@
-//! Readers (and writers) for the real data formats of the field.
+//! Readers and writers of the real data formats of the field, and format detection.
+//!
+//! | module | holds |
+//! |---|---|
+//! | [`d4rl`], [`robomimic`] | datasets into [`TrajectoryStore`](crate::data::store::TrajectoryStore)s and back (HDF5 through [`h5`]) |
+//! | [`labels`], [`pickle`] | Uni-RLHF / Preference-Transformer label files (the restricted pickle reader) as a preference set |
+//! | [`prefset`] | the `uapa.prefset` JSON of a [`PreferenceSet`](crate::data::prefs::PreferenceSet) |
+//! | [`tables`] | DataFrames as Parquet / CSV |
+//! | [`inspect`] | what a path holds (format detection), loading it, and the summaries `uapa inspect` prints |
+//! | [`error`] | [`ReadError`] |
 //!
 //! Every reader returns [`ReadError`], which names the file, the key, what was expected and
-//! what was found.
+//! what was found. Files are written atomically ([`write_atomic`]).
+//!
+//! May import: [`crate::data`] only (readers build the model's types).
 
 pub mod d4rl;
 pub mod error;
 pub mod h5;
+pub mod inspect;
 pub mod labels;
 pub mod pickle;
+pub mod prefset;
 pub mod robomimic;
+pub mod tables;
 
 pub use error::{ReadError, ReadResult};
 

@@ -21,7 +21,7 @@ use hdf5::Group;
 
 use super::error::{ReadError, ReadResult};
 use super::h5;
-use crate::store::{Episode, EpisodeEnd, Matrix, Provenance, TrajectoryStore};
+use crate::data::store::{Episode, EpisodeEnd, Matrix, Provenance, TrajectoryStore};
 
 /// Which variant a file is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

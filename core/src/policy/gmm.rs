@@ -19,9 +19,10 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use super::activation::mish;
-use super::bc::{lr_at, sample_batch, windows, BcConfig, Normalizer, Windows};
-use super::net::init_seeded;
-use crate::store::TrajectoryStore;
+use super::config::{lr_at, BcConfig};
+use super::layers::init_seeded;
+use super::windows::{sample_batch, windows, Normalizer, Windows};
+use crate::data::store::TrajectoryStore;
 
 /// Settings of [`GmmNet`].
 #[derive(Config, Debug, PartialEq)]
@@ -205,7 +206,7 @@ pub fn train_gmm(
     components: usize,
     mut progress: impl FnMut(usize, f32),
 ) -> GmmPolicy {
-    let device = crate::backend::train_device();
+    let device = crate::policy::backend::train_device();
     let (od, ad) = (store.obs_dim(), store.act_dim());
     let on = Normalizer::fit(&store.observations);
     let an = Normalizer::fit(&store.actions);

@@ -3,10 +3,11 @@
 //! `layers` hidden layers of `hidden` units with Mish activations.
 
 use super::activation::mish;
+use super::layers::step_embedding;
 use burn::config::Config;
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Device, Tensor};
 
 /// Settings of [`EpsMlp`].
 #[derive(Config, Debug, PartialEq)]
@@ -40,28 +41,10 @@ pub struct EpsMlp {
     act_dim: usize,
 }
 
-/// Sinusoidal embedding of diffusion steps (as Chi et al.'s `SinusoidalPosEmb`):
-/// [sin(t·f_k), cos(t·f_k)] with f_k = exp(−ln(10⁴)·k/(d/2 − 1)), k = 0 … d/2 − 1.
-///
-/// Shapes: `t` has B entries → `[B, dim]`.
-pub fn step_embedding(t: &[usize], dim: usize, device: &Device) -> Tensor<2> {
-    let half = dim / 2;
-    let scale = (10_000f64).ln() / (half.max(2) - 1) as f64;
-    let mut v = Vec::with_capacity(t.len() * dim);
-    for &ti in t {
-        let f: Vec<f64> = (0..half)
-            .map(|k| ti as f64 * (-(k as f64) * scale).exp())
-            .collect();
-        v.extend(f.iter().map(|x| x.sin() as f32));
-        v.extend(f.iter().map(|x| x.cos() as f32));
-    }
-    Tensor::from_data(TensorData::new(v, [t.len(), 2 * half]), device)
-}
-
 impl EpsMlpConfig {
     /// Builds the network with weights drawn from `seed`, reproducibly.
     pub fn init_seeded(&self, device: &Device, seed: u64) -> EpsMlp {
-        super::net::init_seeded(device, seed, || self.init(device))
+        super::layers::init_seeded(device, seed, || self.init(device))
     }
 
     /// Builds the network on `device` from the backend's current RNG state (see

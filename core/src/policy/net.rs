@@ -5,6 +5,7 @@ use burn::module::Module;
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
+use super::layers::init_seeded;
 use super::mlp::{EpsMlp, EpsMlpConfig};
 use super::transformer::{EpsTransformer, EpsTransformerConfig};
 
@@ -92,28 +93,4 @@ impl EpsNetConfig {
     pub fn init_seeded(&self, device: &Device, seed: u64) -> EpsNet {
         init_seeded(device, seed, || self.init(device))
     }
-}
-
-/// burn draws initial weights from a per-backend global RNG (possibly lazily, when a
-/// parameter is first read). Seeding, initialising and reading every parameter under one
-/// lock keeps concurrent initialisations (parallel tests, several models) reproducible.
-static INIT_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-/// Reads every float parameter, forcing burn's lazy initialisation.
-struct Touch;
-
-impl burn::module::ModuleVisitor for Touch {
-    fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
-        let _ = param.val();
-    }
-}
-
-/// Runs `init` with the backend RNG of `device` seeded by `seed`, under a process-wide
-/// lock, and materialises every parameter before releasing it.
-pub fn init_seeded<M: Module>(device: &Device, seed: u64, init: impl FnOnce() -> M) -> M {
-    let _guard = INIT_LOCK.lock().unwrap_or_else(|e| e.into_inner());
-    device.seed(seed);
-    let m = init();
-    m.visit(&mut Touch);
-    m
 }

@@ -23,7 +23,7 @@ use burn::nn::transformer::{
 use burn::nn::{Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::tensor::{Bool, Device, Tensor, TensorData};
 
-use super::mlp::step_embedding;
+use super::layers::step_embedding;
 
 /// Settings of [`EpsTransformer`].
 #[derive(Config, Debug, PartialEq)]

@@ -15,9 +15,9 @@ use burn::tensor::{Device, Tensor, TensorData};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::align::data::SegmentWindows;
+use crate::data::prefs::PreferenceSet;
 use crate::policy::activation::mish;
-use crate::prefs::PreferenceSet;
+use crate::policy::segments::SegmentWindows;
 
 /// Settings of the comparator.
 #[derive(Config, Debug, PartialEq)]
@@ -101,8 +101,8 @@ pub fn fit_comparator(
     if pairs.is_empty() {
         return (priors, vec![]);
     }
-    let device = crate::backend::train_device();
-    let mut net = crate::policy::net::init_seeded(&device, cfg.seed, || Comparator {
+    let device = crate::policy::backend::train_device();
+    let mut net = crate::policy::layers::init_seeded(&device, cfg.seed, || Comparator {
         l1: LinearConfig::new(2 * f, cfg.hidden).init(&device),
         l2: LinearConfig::new(cfg.hidden, cfg.hidden).init(&device),
         out: LinearConfig::new(cfg.hidden, 1).init(&device),
@@ -132,7 +132,7 @@ pub fn fit_comparator(
         net = opt.step(cfg.lr, net, g);
     }
     let net = net.valid();
-    let plain = crate::backend::device();
+    let plain = crate::policy::backend::device();
     for chunk in pairs.chunks(256) {
         let g: Vec<f32> = net
             .forward(input(chunk, &plain))

@@ -18,7 +18,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::elbo::elbo;
-use crate::align::data::SegmentWindows;
+use crate::policy::segments::SegmentWindows;
 
 /// Settings of [`BetaPriorNet`] (Table 7, D4RL column: width 256, 4 heads, 1 layer).
 #[derive(Config, Debug, PartialEq)]
@@ -75,7 +75,7 @@ impl BetaPriorConfig {
 
     /// Builds the network with weights drawn from `seed`, reproducibly.
     pub fn init_seeded(&self, device: &Device, seed: u64) -> BetaPriorNet {
-        crate::policy::net::init_seeded(device, seed, || self.init(device))
+        crate::policy::layers::init_seeded(device, seed, || self.init(device))
     }
 }
 
@@ -146,7 +146,7 @@ pub fn train_prior(
     lost: &[f64],
     cfg: &PriorTrainConfig,
 ) -> (BetaPriorNet, Vec<f32>) {
-    let device = crate::backend::train_device();
+    let device = crate::policy::backend::train_device();
     let mut model = net.train();
     let voted: Vec<usize> = (0..data.segments)
         .filter(|&s| won[s] + lost[s] > 0.0)
@@ -175,7 +175,7 @@ pub fn train_prior(
 
 /// (α, β) of every segment, in batches.
 pub fn predict_prior(net: &BetaPriorNet, data: &SegmentWindows) -> Vec<(f64, f64)> {
-    let device = crate::backend::device();
+    let device = crate::policy::backend::device();
     let mut out = Vec::with_capacity(data.segments);
     let ids: Vec<usize> = (0..data.segments).collect();
     for chunk in ids.chunks(256) {

@@ -5,11 +5,11 @@ use std::path::{Path, PathBuf};
 use super::figure::{Figure, Plot, Series};
 use super::table::{Cell, Table};
 use super::{Report, ReportError};
+use crate::data::prefs::PreferenceSet;
 use crate::diagnostics::beta::BetaPosterior;
-use crate::experiment::{mean_std, read_result, ExperimentConfig};
-use crate::follow::{read_metrics, read_round};
-use crate::pipeline::{TrainConfig, TrainResult};
-use crate::prefs::PreferenceSet;
+use crate::run::experiment::{mean_std, read_result, ExperimentConfig};
+use crate::run::follow::{read_metrics, read_round};
+use crate::run::pipeline::{TrainConfig, TrainResult};
 
 /// What a path holds.
 #[derive(Debug, Clone, PartialEq)]
@@ -60,8 +60,8 @@ fn pointwise(vs: &[Vec<f64>]) -> Vec<(f64, f64)> {
 }
 
 fn reversal_rate(noise: &str) -> Option<f64> {
-    match crate::annotators::Noise::parse(noise).ok()? {
-        crate::annotators::Noise::Reversal { rate, .. } => Some(rate),
+    match crate::labels::annotators::Noise::parse(noise).ok()? {
+        crate::labels::annotators::Noise::Reversal { rate, .. } => Some(rate),
         _ => None,
     }
 }
@@ -101,7 +101,7 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
             seeds.push(c.seed);
         }
     }
-    let of = |m, n: &str| -> Vec<&(crate::experiment::Cell, TrainResult, PathBuf)> {
+    let of = |m, n: &str| -> Vec<&(crate::run::experiment::Cell, TrainResult, PathBuf)> {
         done.iter()
             .filter(|(c, _, _)| c.method == m && c.noise == n)
             .collect()
@@ -506,12 +506,12 @@ pub fn run(dir: &Path) -> Result<Report, ReportError> {
             .iter()
             .filter_map(|x| x.as_array()?.first()?.as_str().map(PathBuf::from))
             .collect();
-        let crate::inspect::Loaded::Store { store, .. } =
-            crate::inspect::load(Path::new(ds)).ok()?
+        let crate::io::inspect::Loaded::Store { store, .. } =
+            crate::io::inspect::load(Path::new(ds)).ok()?
         else {
             return None;
         };
-        let (set, _) = crate::inspect::load_preferences(&labels, &Default::default()).ok()?;
+        let (set, _) = crate::io::inspect::load_preferences(&labels, &Default::default()).ok()?;
         crate::diagnostics::posteriors::segment_returns(&set, &store).ok()?
     });
     if let Some(rf) = &last {
@@ -680,11 +680,11 @@ pub fn run(dir: &Path) -> Result<Report, ReportError> {
 /// reliability, and the conjugate posteriors of segments.
 pub fn prefs(path: &Path, dataset: Option<&Path>) -> Result<Report, ReportError> {
     let (set, _): (PreferenceSet, _) =
-        crate::inspect::load_preferences(&[path.to_path_buf()], &Default::default())
+        crate::io::inspect::load_preferences(&[path.to_path_buf()], &Default::default())
             .map_err(|e| ReportError::Input(e.to_string()))?;
     let store = match dataset {
-        Some(d) => match crate::inspect::load(d)? {
-            crate::inspect::Loaded::Store { store, .. } => Some(store),
+        Some(d) => match crate::io::inspect::load(d)? {
+            crate::io::inspect::Loaded::Store { store, .. } => Some(store),
             _ => {
                 return Err(ReportError::Input(format!(
                     "{} is not a dataset",

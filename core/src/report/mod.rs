@@ -15,8 +15,11 @@
 //! Output is deterministic: the same inputs give the same bytes (no timestamps).
 
 pub mod build;
+pub mod display;
 pub mod figure;
 pub mod font;
+#[cfg(feature = "rerun")]
+pub mod record;
 pub mod table;
 
 use std::path::{Path, PathBuf};

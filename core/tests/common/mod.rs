@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use uapa_core::store::{Matrix, TrajectoryStore};
+use uapa_core::data::store::{Matrix, TrajectoryStore};
 
 /// The shared fixtures folder: `$UAPA_FIXTURES`, else `../shared/fixtures` beside the repo.
 /// Returns `None` (after printing why) when it is absent, so the caller can skip.
@@ -71,11 +71,11 @@ pub fn synthetic_store(
 
 /// A generated Hopper dataset (the committed behaviour policies, 8 environments in lockstep).
 pub fn hopper(
-    kind: uapa_core::datasets::DatasetKind,
+    kind: uapa_core::envs::datasets::DatasetKind,
     steps: usize,
     seed: u64,
 ) -> uapa_core::TrajectoryStore {
-    use uapa_core::datasets::{generate, Budget, GenerateSpec, PolicySet};
+    use uapa_core::envs::datasets::{generate, Budget, GenerateSpec, PolicySet};
     use uapa_core::envs::EnvKind;
     let spec = GenerateSpec {
         env: EnvKind::Hopper,

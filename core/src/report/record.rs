@@ -34,12 +34,12 @@ use rerun::{BarChart, LineStrips3D, Points3D, RecordingStream, Scalars, TextLog,
 
 use crate::align::protocol::RoundResult;
 use crate::align::train::Terms;
+use crate::data::prefs::PreferenceSet;
+use crate::data::store::TrajectoryStore;
 use crate::diagnostics::beta::BetaPosterior;
 use crate::diagnostics::options::Options;
 use crate::envs::{Frame, Skeleton};
-use crate::pipeline::Progress;
-use crate::prefs::PreferenceSet;
-use crate::store::TrajectoryStore;
+use crate::run::pipeline::Progress;
 
 /// The rerun version this crate is built with; the viewer must match it
 /// (`pip install rerun-sdk==<this>`).

@@ -17,12 +17,12 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use crate::data::store::TrajectoryStore;
 use crate::envs::ars::{ArsConfig, Checkpoint, LinearPolicy};
 use crate::envs::locomotion::EnvError;
 use crate::envs::rollout::{collect_with, CollectSpec, Policy, RandomPolicy};
 use crate::envs::{EnvKind, HopperRule, LocomotionConfig};
 use crate::io::{ReadError, ReadResult};
-use crate::store::TrajectoryStore;
 
 /// Format tag of a behaviour-policy file.
 pub const POLICIES_FORMAT: &str = "uapa.behaviour-policies";
@@ -113,8 +113,8 @@ impl PolicySet {
     /// manipulation tasks, whose data come from scripted experts ([`crate::envs::scripted`]).
     pub fn embedded(env: EnvKind) -> Option<Self> {
         let text = match env {
-            EnvKind::HalfCheetah => include_str!("../../datasets/policies/halfcheetah.json"),
-            EnvKind::Hopper => include_str!("../../datasets/policies/hopper.json"),
+            EnvKind::HalfCheetah => include_str!("../../../datasets/policies/halfcheetah.json"),
+            EnvKind::Hopper => include_str!("../../../datasets/policies/hopper.json"),
             _ => return None,
         };
         Some(serde_json::from_str(text).expect("the committed policy files parse"))

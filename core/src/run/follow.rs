@@ -3,7 +3,7 @@
 //!
 //! The terminal UI's training screen and the reports read runs through this module, so a
 //! half-written run (no `results.json` yet, a round still going) reads as far as it got.
-//! Layouts are those of [`crate::run`] (BC) and [`crate::pipeline`] (alignment).
+//! Layouts are those of [`crate::run::dir`] (BC) and [`crate::run::pipeline`] (alignment).
 
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use crate::io::{ReadError, ReadResult};
-use crate::run::{Metric, Status};
+use crate::run::dir::{Metric, Status};
 
 /// Reads `metrics.jsonl` incrementally: each [`MetricsTail::poll`] returns the whole lines
 /// appended since the previous call.
@@ -259,7 +259,7 @@ impl RunInputs {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::run::RunDir;
+    use crate::run::dir::RunDir;
     use std::io::Write;
 
     fn metric(step: usize) -> Metric {

@@ -11,7 +11,7 @@ pub trait Defaulted: Serialize + DeserializeOwned {
     fn defaults() -> Self;
 }
 
-impl Defaulted for crate::policy::bc::BcConfig {
+impl Defaulted for crate::policy::config::BcConfig {
     fn defaults() -> Self {
         Self::new()
     }
@@ -79,7 +79,7 @@ pub fn deserialize_defaulted<'de, D: Deserializer<'de>, T: Defaulted>(d: D) -> R
 mod tests {
     use super::*;
     use crate::align::method::{AlignConfig, Method};
-    use crate::policy::bc::BcConfig;
+    use crate::policy::config::BcConfig;
 
     #[test]
     fn partial_tables_take_defaults_and_unknown_keys_fail() {
@@ -114,14 +114,14 @@ mod preset_tests {
                 continue;
             }
             let text = std::fs::read_to_string(&p).unwrap();
-            let exp: crate::experiment::ExperimentConfig =
+            let exp: crate::run::experiment::ExperimentConfig =
                 toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
             assert!(!exp.cells().unwrap().is_empty());
             let mut t: toml::Table = toml::from_str(&text).unwrap();
             for k in ["methods", "seeds", "noise", "slurm"] {
                 t.remove(k);
             }
-            let _: crate::pipeline::TrainConfig = toml::Value::Table(t)
+            let _: crate::run::pipeline::TrainConfig = toml::Value::Table(t)
                 .try_into()
                 .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
             n += 1;
@@ -129,7 +129,7 @@ mod preset_tests {
         assert!(n >= 3, "presets found: {n}");
         for name in ["bc-quick.toml", "bc-paper.toml"] {
             let text = std::fs::read_to_string(dir.join(name)).unwrap();
-            super::from_toml::<crate::policy::bc::BcConfig>(&text).unwrap();
+            super::from_toml::<crate::policy::config::BcConfig>(&text).unwrap();
         }
     }
 }

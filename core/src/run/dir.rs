@@ -20,7 +20,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::io::{write_atomic, ReadError, ReadResult};
-use crate::policy::bc::{BcConfig, DiffusionPolicy, Normalizer};
+use crate::policy::bc::DiffusionPolicy;
+use crate::policy::config::BcConfig;
+use crate::policy::windows::Normalizer;
 
 /// Version of the run-directory layout.
 pub const RUN_VERSION: u32 = 1;
@@ -266,7 +268,7 @@ impl RunDir {
         .with_layers(c.layers);
         let bpk = self.path.join("checkpoints/gmm.bpk");
         let model = net
-            .init(&crate::backend::device())
+            .init(&crate::policy::backend::device())
             .try_load_file(&bpk)
             .map_err(|e| corrupt(&bpk, e))?;
         Ok(Some(crate::policy::gmm::GmmPolicy {
@@ -290,7 +292,7 @@ impl RunDir {
             hint: "the checkpoint description is corrupt".into(),
         })?;
         let c = &meta.config;
-        let device = crate::backend::device();
+        let device = crate::policy::backend::device();
         let net = c.net_config(meta.obs_dim, meta.act_dim);
         let bpk = self.path.join("checkpoints/final.bpk");
         let model = net

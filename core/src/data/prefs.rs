@@ -4,15 +4,14 @@
 //! groups of annotators vote on pairs, and they disagree. A vote is stored as counts
 //! (first preferred / second preferred / tie), never collapsed to one binary label.
 //!
-//! On disk a set is one JSON document, format `uapa.prefset`, version [`PREFSET_VERSION`];
+//! On disk a set is one JSON document, format `uapa.prefset`, version [`PREFSET_VERSION`],
+//! written and read by [`crate::io::prefset`];
 //! see `docs/formats/prefset.md`. Writing then reading a set gives an equal set.
 
 use std::collections::{BTreeMap, HashMap};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
-
-use crate::io::{ReadError, ReadResult};
 
 /// Format tag written into every preference-set file.
 pub const PREFSET_FORMAT: &str = "uapa.prefset";
@@ -219,9 +218,6 @@ pub enum PrefError {
     /// Too many groups or pairs for the on-disk widths.
     #[error("too many {0} for one preference set")]
     TooMany(&'static str),
-    /// A file problem.
-    #[error(transparent)]
-    Read(#[from] ReadError),
 }
 
 impl PreferenceSet {
@@ -482,27 +478,9 @@ impl PreferenceSet {
         Ok(shared.len())
     }
 
-    /// Checks that every segment fits in an index space of `rows` rows.
-    pub fn check_range(&self, rows: u64, path: &Path) -> ReadResult<()> {
-        for (i, s) in self.segments.iter().enumerate() {
-            let end = s.start + s.len as u64;
-            if end > rows {
-                return Err(ReadError::IndexOutOfRange {
-                    path: path.to_path_buf(),
-                    key: "segments".into(),
-                    position: i,
-                    index: s.start,
-                    len: s.len,
-                    end,
-                    limit: rows,
-                    space: self.index_space.as_str().into(),
-                });
-            }
-        }
-        Ok(())
-    }
-
-    fn reindex(&mut self) {
+    /// Rebuilds the lookup tables after the public fields were set directly (a reader
+    /// deserialising a set calls it).
+    pub(crate) fn reindex(&mut self) {
         self.seg_index = self
             .segments
             .iter()
@@ -521,99 +499,5 @@ impl PreferenceSet {
             .enumerate()
             .map(|(i, v)| ((v.pair, v.group, v.round), i))
             .collect();
-    }
-
-    /// Writes the set as JSON, atomically.
-    pub fn save(&self, path: &Path) -> ReadResult<()> {
-        let bytes = serde_json::to_vec_pretty(self).map_err(|e| ReadError::Value {
-            path: path.to_path_buf(),
-            key: "/".into(),
-            detail: e.to_string(),
-            hint: "this is a bug in uapa".into(),
-        })?;
-        crate::io::write_atomic(path, &bytes).map_err(|e| ReadError::io(path, e))
-    }
-
-    /// Reads a set written by [`PreferenceSet::save`], checking format, version and references.
-    pub fn load(path: &Path) -> ReadResult<Self> {
-        let bytes = std::fs::read(path).map_err(|e| ReadError::io(path, e))?;
-        if bytes.is_empty() {
-            return Err(ReadError::Empty {
-                path: path.to_path_buf(),
-            });
-        }
-        let v: serde_json::Value =
-            serde_json::from_slice(&bytes).map_err(|e| ReadError::Value {
-                path: path.to_path_buf(),
-                key: "/".into(),
-                detail: format!("not valid JSON ({e})"),
-                hint: "a preference set is a JSON file written by `uapa`".into(),
-            })?;
-        let fmt = v.get("format").and_then(|f| f.as_str()).unwrap_or("");
-        if fmt != PREFSET_FORMAT {
-            return Err(ReadError::Value {
-                path: path.to_path_buf(),
-                key: "format".into(),
-                detail: format!("expected {PREFSET_FORMAT:?}, found {fmt:?}"),
-                hint: "this JSON file is not a uapa preference set".into(),
-            });
-        }
-        let ver = v.get("version").and_then(|f| f.as_u64()).unwrap_or(0);
-        if ver == 0 || ver > PREFSET_VERSION as u64 {
-            return Err(ReadError::Value {
-                path: path.to_path_buf(),
-                key: "version".into(),
-                detail: format!("version {ver}; this uapa reads versions 1..={PREFSET_VERSION}"),
-                hint: "upgrade uapa to read files written by a newer version".into(),
-            });
-        }
-        let mut set: PreferenceSet = serde_json::from_value(v).map_err(|e| ReadError::Value {
-            path: path.to_path_buf(),
-            key: "/".into(),
-            detail: e.to_string(),
-            hint: "the file does not follow docs/formats/prefset.md".into(),
-        })?;
-        set.validate(path)?;
-        set.reindex();
-        Ok(set)
-    }
-
-    fn validate(&self, path: &Path) -> ReadResult<()> {
-        let bad = |key: &str, detail: String| ReadError::Value {
-            path: path.to_path_buf(),
-            key: key.into(),
-            detail,
-            hint: "the file was edited or corrupted; regenerate it".into(),
-        };
-        let ns = self.segments.len() as u32;
-        for (i, p) in self.pairs.iter().enumerate() {
-            if p.a >= ns || p.b >= ns {
-                return Err(bad(
-                    &format!("pairs[{i}]"),
-                    format!("refers to segment {} of {ns}", p.a.max(p.b)),
-                ));
-            }
-        }
-        let np = self.pairs.len() as u32;
-        let ng = self.groups.len() as u16;
-        let mut seen = std::collections::HashSet::new();
-        for (i, v) in self.votes.iter().enumerate() {
-            if v.pair >= np || v.group >= ng {
-                return Err(bad(
-                    &format!("votes[{i}]"),
-                    format!(
-                        "refers to pair {} of {np} / group {} of {ng}",
-                        v.pair, v.group
-                    ),
-                ));
-            }
-            if !seen.insert((v.pair, v.group, v.round)) {
-                return Err(bad(
-                    &format!("votes[{i}]"),
-                    "a second tally for the same pair, group and round".into(),
-                ));
-            }
-        }
-        Ok(())
     }
 }

@@ -8,8 +8,8 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::data::prefs::{Group, GroupKind, PrefError, PreferenceSet, Vote};
 use crate::io::ReadError;
-use crate::prefs::{Group, GroupKind, PrefError, PreferenceSet, Vote};
 
 /// Why a labelling step failed. The set in memory is unchanged when saving fails.
 #[derive(Debug, thiserror::Error)]
@@ -180,7 +180,7 @@ impl LabelSession {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::prefs::{IndexSpace, Segment};
+    use crate::data::prefs::{IndexSpace, Segment};
 
     fn set() -> PreferenceSet {
         let mut s = PreferenceSet::new(Some("hopper".into()), IndexSpace::Raw);

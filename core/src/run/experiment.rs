@@ -18,7 +18,7 @@ use polars::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::align::method::Method;
-use crate::pipeline::{train, PipelineError, Progress, TrainConfig, TrainResult};
+use crate::run::pipeline::{train, PipelineError, Progress, TrainConfig, TrainResult};
 
 /// An experiment grid.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -36,7 +36,7 @@ pub struct ExperimentConfig {
     pub noise: Vec<String>,
     /// Resources of each cell under `--backend slurm`.
     #[serde(default)]
-    pub slurm: crate::slurm::SlurmSettings,
+    pub slurm: crate::run::slurm::SlurmSettings,
     /// The base configuration of every cell.
     #[serde(flatten)]
     pub base: TrainConfig,
@@ -263,7 +263,7 @@ pub fn prepare_experiment(
         )));
     }
     for &i in &todo {
-        crate::pipeline::prepare(&cells[i].config, &shared, progress)?;
+        crate::run::pipeline::prepare(&cells[i].config, &shared, progress)?;
     }
     Ok((cells, todo))
 }

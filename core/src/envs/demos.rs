@@ -15,12 +15,12 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use crate::data::store::TrajectoryStore;
 use crate::envs::rollout::{collect_in, Episodes, RandomPolicy};
 use crate::envs::scripted::LiftExpert;
 use crate::envs::{Env, EnvError, EnvKind, WorkerEnv, WorkerOptions};
 use crate::io::robomimic::{self, WriteOptions};
 use crate::io::ReadResult;
-use crate::store::TrajectoryStore;
 
 /// The default noise levels: noiseless, then σ = 0.2, 0.5 and 1.0 on the translation actions.
 pub const NOISE_LEVELS: [f64; 4] = [0.0, 0.2, 0.5, 1.0];

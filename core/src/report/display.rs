@@ -6,8 +6,8 @@
 //! as HTML, figures as inline SVG drawn by the same code as `uapa report`, whole reports as
 //! HTML with their figures inline. Each also has a `*_html` / [`Rendered`] form for tests.
 
+use crate::data::prefs::PreferenceSet;
 use crate::diagnostics::Report as Diagnostics;
-use crate::prefs::PreferenceSet;
 use crate::report::figure::{svg, Figure};
 use crate::report::table::{Cell, Table};
 use crate::report::Report;

@@ -21,8 +21,8 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::prefs::{Group, GroupKind, IndexSpace, PreferenceSet, Segment, Vote};
-use crate::store::TrajectoryStore;
+use crate::data::prefs::{Group, GroupKind, IndexSpace, PreferenceSet, Segment, Vote};
+use crate::data::store::TrajectoryStore;
 
 /// A noise model of one annotator group.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

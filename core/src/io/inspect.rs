@@ -5,10 +5,10 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::data::prefs::{GroupKind, IndexSpace, PreferenceSet, PREFSET_FORMAT};
+use crate::data::store::{EpisodeEnd, Spread, TrajectoryStore};
 use crate::io::labels::{self, LabelFiles};
 use crate::io::{d4rl, h5, robomimic, ReadError, ReadResult};
-use crate::prefs::{GroupKind, IndexSpace, PreferenceSet, PREFSET_FORMAT};
-use crate::store::{EpisodeEnd, Spread, TrajectoryStore};
 
 /// What a path holds.
 #[derive(Debug, Clone, PartialEq)]
@@ -362,7 +362,7 @@ pub struct MergeNote {
 pub fn load_preferences(
     inputs: &[PathBuf],
     opts: &labels::ImportOptions,
-) -> Result<(PreferenceSet, Vec<MergeNote>), crate::prefs::PrefError> {
+) -> ReadResult<(PreferenceSet, Vec<MergeNote>)> {
     let mut set: Option<PreferenceSet> = None;
     let mut notes = Vec::new();
     for input in inputs {
@@ -373,8 +373,7 @@ pub fn load_preferences(
                 return Err(ReadError::Unrecognised {
                     path: input.clone(),
                     detail: "this is a dataset; give label files or a preference set".into(),
-                }
-                .into())
+                })
             }
         };
         let pairs = next.pairs.len();

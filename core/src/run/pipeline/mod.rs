@@ -7,7 +7,7 @@
 //! by their settings, so the cells of an experiment reuse them and a rerun recomputes
 //! nothing that exists.
 //!
-//! Alignment run directories (version 1, beside the BC layout of [`crate::run`]):
+//! Alignment run directories (version 1, beside the BC layout of [`crate::run::dir`]):
 //!
 //! | file | content |
 //! |---|---|
@@ -23,20 +23,21 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::align::data::SegmentWindows;
 use crate::align::method::AlignConfig;
 use crate::align::protocol::{run_protocol_from, Event, Resume, RoundResult};
 use crate::align::train::Reference;
-use crate::annotators::{label, LabelSpec, Noise};
-use crate::datasets::{generate, Budget, DatasetKind, GenerateSpec, PolicySet};
+use crate::data::prefs::PreferenceSet;
+use crate::data::store::TrajectoryStore;
+use crate::envs::datasets::{generate, Budget, DatasetKind, GenerateSpec, PolicySet};
 use crate::envs::EnvKind;
-use crate::inspect::{self, Loaded};
+use crate::io::inspect::{self, Loaded};
 use crate::io::{sha256_file, write_atomic};
-use crate::policy::bc::{BcConfig, Trainer};
+use crate::labels::annotators::{label, LabelSpec, Noise};
+use crate::policy::bc::Trainer;
+use crate::policy::config::BcConfig;
 use crate::policy::gmm::train_gmm;
-use crate::prefs::PreferenceSet;
-use crate::run::{Metric, RunDir, Status};
-use crate::store::TrajectoryStore;
+use crate::policy::segments::SegmentWindows;
+use crate::run::dir::{Metric, RunDir, Status};
 
 /// Where the data comes from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -74,7 +75,7 @@ fn is_zero(n: &usize) -> bool {
 #[serde(deny_unknown_fields, default)]
 pub struct GenerateSettings {
     /// `random`, `medium`, `medium-replay`, `expert` or `medium-expert` (locomotion);
-    /// `scripted` (manipulation: graded scripted demonstrations, [`crate::demos`]).
+    /// `scripted` (manipulation: graded scripted demonstrations, [`crate::envs::demos`]).
     pub kind: String,
     /// Transitions.
     pub steps: usize,
@@ -158,7 +159,7 @@ pub struct TrainConfig {
     /// alignment seed so each seed has its own reference.
     #[serde(
         default = "BcConfig::new",
-        deserialize_with = "crate::config::deserialize_defaulted"
+        deserialize_with = "crate::run::config::deserialize_defaulted"
     )]
     pub bc: BcConfig,
     /// Mixture components of the Gaussian (BET-like) reference.
@@ -167,7 +168,7 @@ pub struct TrainConfig {
     /// Alignment settings.
     #[serde(
         default = "AlignConfig::new",
-        deserialize_with = "crate::config::deserialize_defaulted"
+        deserialize_with = "crate::run::config::deserialize_defaulted"
     )]
     pub align: AlignConfig,
     /// Evaluation.
@@ -236,13 +237,13 @@ pub enum PipelineError {
     Read(#[from] crate::io::ReadError),
     /// Preference set problems.
     #[error(transparent)]
-    Prefs(#[from] crate::prefs::PrefError),
+    Prefs(#[from] crate::data::prefs::PrefError),
     /// Dataset generation.
     #[error(transparent)]
-    Dataset(#[from] crate::datasets::DatasetError),
+    Dataset(#[from] crate::envs::datasets::DatasetError),
     /// Labelling.
     #[error(transparent)]
-    Label(#[from] crate::annotators::LabelError),
+    Label(#[from] crate::labels::annotators::LabelError),
     /// The protocol.
     #[error(transparent)]
     Protocol(#[from] crate::align::protocol::ProtocolError),
@@ -298,7 +299,7 @@ pub enum Progress<'a> {
         /// The state.
         frame: crate::envs::Frame<'a>,
     },
-    /// An event of one cell of an experiment (forwarded by [`crate::experiment`]).
+    /// An event of one cell of an experiment (forwarded by [`crate::run::experiment`]).
     Cell {
         /// The cell's name (its folder under `cells/`).
         name: &'a str,
@@ -375,7 +376,7 @@ pub fn dataset(
                     })
                 })?;
                 std::fs::create_dir_all(work).map_err(|e| crate::io::ReadError::io(work, e))?;
-                crate::datasets::write_d4rl(&p, &gen.store, env)?;
+                crate::envs::datasets::write_d4rl(&p, &gen.store, env)?;
             }
             p
         }
@@ -408,15 +409,15 @@ fn scripted_dataset(
         name: "demos",
         of: g.steps,
     });
-    let spec = crate::demos::ScriptedSpec {
+    let spec = crate::envs::demos::ScriptedSpec {
         env,
         steps: g.steps,
-        noise: crate::demos::NOISE_LEVELS.to_vec(),
+        noise: crate::envs::demos::NOISE_LEVELS.to_vec(),
         seed: g.seed,
         workers: std::thread::available_parallelism().map_or(2, |n| n.get()),
         horizon: None,
     };
-    let demos = crate::demos::generate(&spec, &mut |n| {
+    let demos = crate::envs::demos::generate(&spec, &mut |n| {
         progress(Progress::Tick {
             done: n,
             msg: String::new(),
@@ -428,7 +429,7 @@ fn scripted_dataset(
         )));
     }
     std::fs::create_dir_all(work).map_err(|e| crate::io::ReadError::io(work, e))?;
-    crate::demos::write(p, &demos)?;
+    crate::envs::demos::write(p, &demos)?;
     Ok(())
 }
 
@@ -612,7 +613,7 @@ pub fn reference_rollouts(
             ),
         }));
         std::fs::create_dir_all(work).map_err(|e| crate::io::ReadError::io(work, e))?;
-        crate::datasets::write_d4rl(&p, &store, env)?;
+        crate::envs::datasets::write_d4rl(&p, &store, env)?;
     }
     // Read back even when just written, so a fresh and a cached run align on the same data.
     let Loaded::Store { store, .. } = inspect::load(&p)? else {
@@ -792,7 +793,7 @@ pub fn train_rounds(
             match e {
                 Event::Prior { round, losses, net } => {
                     if let Some(n) = net {
-                        crate::run::save_module(
+                        crate::run::dir::save_module(
                             &run.path.join(format!("checkpoints/prior-r{round}.bpk")),
                             n,
                         )?;
@@ -843,8 +844,8 @@ pub fn train_rounds(
                     write_round(&run, &set, r)?;
                     let ck = run.path.join(format!("checkpoints/theta-r{}.bpk", r.round));
                     match theta {
-                        Reference::Diffusion(p) => crate::run::save_module(&ck, &p.model)?,
-                        Reference::Gmm(p) => crate::run::save_module(&ck, &p.model)?,
+                        Reference::Diffusion(p) => crate::run::dir::save_module(&ck, &p.model)?,
+                        Reference::Gmm(p) => crate::run::dir::save_module(&ck, &p.model)?,
                     }
                     // Written last: its presence marks the round as finished.
                     let p = run.path.join(format!("rounds/r{}/result.json", r.round));
@@ -1004,8 +1005,8 @@ fn resume_state(
 /// Rows of the set's index space in `store`.
 fn store_rows(set: &PreferenceSet, store: &TrajectoryStore) -> u64 {
     match set.index_space {
-        crate::prefs::IndexSpace::D4rlQlearning => store.qlearning_rows().len() as u64,
-        crate::prefs::IndexSpace::Raw => store.len() as u64,
+        crate::data::prefs::IndexSpace::D4rlQlearning => store.qlearning_rows().len() as u64,
+        crate::data::prefs::IndexSpace::Raw => store.len() as u64,
     }
 }
 
@@ -1041,7 +1042,7 @@ fn write_config(
     let p = run.path.join("config.toml");
     let text = toml::to_string_pretty(&File {
         run: RunInfo {
-            version: crate::run::RUN_VERSION,
+            version: crate::run::dir::RUN_VERSION,
             dataset,
             dataset_sha256: sha,
             labels,

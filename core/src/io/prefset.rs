@@ -1,0 +1,126 @@
+//! The preference-set file (`uapa.prefset`, version [`PREFSET_VERSION`], documented in
+//! `docs/formats/prefset.md`): writing and reading [`PreferenceSet`]s as JSON, and checking a
+//! set against the dataset it indexes. Writing then reading a set gives an equal set.
+
+use std::path::Path;
+
+use super::error::{ReadError, ReadResult};
+use crate::data::prefs::{PreferenceSet, PREFSET_FORMAT, PREFSET_VERSION};
+
+impl PreferenceSet {
+    /// Checks that every segment fits in an index space of `rows` rows.
+    pub fn check_range(&self, rows: u64, path: &Path) -> ReadResult<()> {
+        for (i, s) in self.segments.iter().enumerate() {
+            let end = s.start + s.len as u64;
+            if end > rows {
+                return Err(ReadError::IndexOutOfRange {
+                    path: path.to_path_buf(),
+                    key: "segments".into(),
+                    position: i,
+                    index: s.start,
+                    len: s.len,
+                    end,
+                    limit: rows,
+                    space: self.index_space.as_str().into(),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the set as JSON, atomically.
+    pub fn save(&self, path: &Path) -> ReadResult<()> {
+        let bytes = serde_json::to_vec_pretty(self).map_err(|e| ReadError::Value {
+            path: path.to_path_buf(),
+            key: "/".into(),
+            detail: e.to_string(),
+            hint: "this is a bug in uapa".into(),
+        })?;
+        super::write_atomic(path, &bytes).map_err(|e| ReadError::io(path, e))
+    }
+
+    /// Reads a set written by [`PreferenceSet::save`], checking format, version and references.
+    pub fn load(path: &Path) -> ReadResult<Self> {
+        let bytes = std::fs::read(path).map_err(|e| ReadError::io(path, e))?;
+        if bytes.is_empty() {
+            return Err(ReadError::Empty {
+                path: path.to_path_buf(),
+            });
+        }
+        let v: serde_json::Value =
+            serde_json::from_slice(&bytes).map_err(|e| ReadError::Value {
+                path: path.to_path_buf(),
+                key: "/".into(),
+                detail: format!("not valid JSON ({e})"),
+                hint: "a preference set is a JSON file written by `uapa`".into(),
+            })?;
+        let fmt = v.get("format").and_then(|f| f.as_str()).unwrap_or("");
+        if fmt != PREFSET_FORMAT {
+            return Err(ReadError::Value {
+                path: path.to_path_buf(),
+                key: "format".into(),
+                detail: format!("expected {PREFSET_FORMAT:?}, found {fmt:?}"),
+                hint: "this JSON file is not a uapa preference set".into(),
+            });
+        }
+        let ver = v.get("version").and_then(|f| f.as_u64()).unwrap_or(0);
+        if ver == 0 || ver > PREFSET_VERSION as u64 {
+            return Err(ReadError::Value {
+                path: path.to_path_buf(),
+                key: "version".into(),
+                detail: format!("version {ver}; this uapa reads versions 1..={PREFSET_VERSION}"),
+                hint: "upgrade uapa to read files written by a newer version".into(),
+            });
+        }
+        let mut set: PreferenceSet = serde_json::from_value(v).map_err(|e| ReadError::Value {
+            path: path.to_path_buf(),
+            key: "/".into(),
+            detail: e.to_string(),
+            hint: "the file does not follow docs/formats/prefset.md".into(),
+        })?;
+        validate(&set, path)?;
+        set.reindex();
+        Ok(set)
+    }
+}
+
+/// Checks the references inside a set read from `path`: pairs name segments, votes name
+/// pairs and groups, one tally per pair, group and round.
+fn validate(set: &PreferenceSet, path: &Path) -> ReadResult<()> {
+    let bad = |key: &str, detail: String| ReadError::Value {
+        path: path.to_path_buf(),
+        key: key.into(),
+        detail,
+        hint: "the file was edited or corrupted; regenerate it".into(),
+    };
+    let ns = set.segments.len() as u32;
+    for (i, p) in set.pairs.iter().enumerate() {
+        if p.a >= ns || p.b >= ns {
+            return Err(bad(
+                &format!("pairs[{i}]"),
+                format!("refers to segment {} of {ns}", p.a.max(p.b)),
+            ));
+        }
+    }
+    let np = set.pairs.len() as u32;
+    let ng = set.groups.len() as u16;
+    let mut seen = std::collections::HashSet::new();
+    for (i, v) in set.votes.iter().enumerate() {
+        if v.pair >= np || v.group >= ng {
+            return Err(bad(
+                &format!("votes[{i}]"),
+                format!(
+                    "refers to pair {} of {np} / group {} of {ng}",
+                    v.pair, v.group
+                ),
+            ));
+        }
+        if !seen.insert((v.pair, v.group, v.round)) {
+            return Err(bad(
+                &format!("votes[{i}]"),
+                "a second tally for the same pair, group and round".into(),
+            ));
+        }
+    }
+    Ok(())
+}

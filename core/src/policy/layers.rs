@@ -1,0 +1,48 @@
+//! Pieces the networks share: the sinusoidal diffusion-step embedding and seeded,
+//! reproducible initialisation. The ε-networks and the GMM head import them from here, so
+//! no network file imports another.
+
+use burn::module::Module;
+use burn::tensor::{Device, Tensor, TensorData};
+
+/// Sinusoidal embedding of diffusion steps (as Chi et al.'s `SinusoidalPosEmb`):
+/// [sin(t·f_k), cos(t·f_k)] with f_k = exp(−ln(10⁴)·k/(d/2 − 1)), k = 0 … d/2 − 1.
+///
+/// Shapes: `t` has B entries → `[B, dim]`.
+pub fn step_embedding(t: &[usize], dim: usize, device: &Device) -> Tensor<2> {
+    let half = dim / 2;
+    let scale = (10_000f64).ln() / (half.max(2) - 1) as f64;
+    let mut v = Vec::with_capacity(t.len() * dim);
+    for &ti in t {
+        let f: Vec<f64> = (0..half)
+            .map(|k| ti as f64 * (-(k as f64) * scale).exp())
+            .collect();
+        v.extend(f.iter().map(|x| x.sin() as f32));
+        v.extend(f.iter().map(|x| x.cos() as f32));
+    }
+    Tensor::from_data(TensorData::new(v, [t.len(), 2 * half]), device)
+}
+
+/// burn draws initial weights from a per-backend global RNG (possibly lazily, when a
+/// parameter is first read). Seeding, initialising and reading every parameter under one
+/// lock keeps concurrent initialisations (parallel tests, several models) reproducible.
+static INIT_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Reads every float parameter, forcing burn's lazy initialisation.
+struct Touch;
+
+impl burn::module::ModuleVisitor for Touch {
+    fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+        let _ = param.val();
+    }
+}
+
+/// Runs `init` with the backend RNG of `device` seeded by `seed`, under a process-wide
+/// lock, and materialises every parameter before releasing it.
+pub fn init_seeded<M: Module>(device: &Device, seed: u64, init: impl FnOnce() -> M) -> M {
+    let _guard = INIT_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    device.seed(seed);
+    let m = init();
+    m.visit(&mut Touch);
+    m
+}

@@ -1,0 +1,21 @@
+//! Running Algorithm 1 and grids of it: the pipeline's stages, the run directories they
+//! write, experiments, Slurm, and the configuration files that drive them.
+//!
+//! | module | holds |
+//! |---|---|
+//! | [`pipeline`] | `uapa train`: one module per stage (data, labels, reference, prior, rounds, evaluation) |
+//! | [`dir`] | run directories: config, metrics, status, checkpoints (the BC layout) |
+//! | [`follow`] | reading a run directory while it is written |
+//! | [`experiment`] | methods × noise settings × seeds, each cell a run directory, and their tables |
+//! | [`slurm`] | an experiment's cells as a Slurm job array |
+//! | [`config`] | partial TOML configs laid over the defaults |
+//!
+//! May import: every wing below it ([`crate::data`] … [`crate::align`]); never
+//! [`crate::report`].
+
+pub mod config;
+pub mod dir;
+pub mod experiment;
+pub mod follow;
+pub mod pipeline;
+pub mod slurm;
