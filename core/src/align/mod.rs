@@ -1,6 +1,9 @@
 //! Preference alignment of a policy against a frozen reference (paper §4): Diff-CPL,
 //! Diff-UAPA and the baselines, over iterative rounds.
 //!
+//! May import: every wing below it ([`crate::data`] … [`crate::prior`]), never
+//! [`crate::run`] or [`crate::report`].
+//!
 //! # Choices and deviations (paper, then the public code)
 //!
 //! - **Windows for time steps.** Eq. 11 sums ε-errors over the steps of a segment; a chunked

@@ -10,6 +10,8 @@
 //! it when the other segment is; a tie counts `tie_weight` (default ½) as a win and as a
 //! loss for both. κ, α, Dawid–Skene and suspects use raw counts; posteriors use weighted
 //! counts.
+//!
+//! May import: [`crate::data`] only.
 
 pub mod agreement;
 pub mod beta;

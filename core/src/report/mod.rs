@@ -2,6 +2,10 @@
 //! an alignment run, an experiment or a preference set, with everything needed to
 //! reproduce them.
 //!
+//! Also here: the other surfaces results are shown on, `record` (rerun recordings, cargo
+//! feature `rerun`) and [`display`] (inline display in notebooks). The top wing: it may
+//! import every other; nothing imports it.
+//!
 //! Output folder (format version 1):
 //!
 //! | path | content |

@@ -1,0 +1,52 @@
+//! Building a [`Report`] from an experiment folder, an alignment run or a preference set:
+//! one module per input ([`experiment()`], [`run()`], [`prefs()`]), the pieces they share in
+//! `parts`.
+
+mod experiment;
+mod parts;
+mod prefs;
+mod run;
+
+use std::path::{Path, PathBuf};
+
+pub use self::experiment::experiment;
+pub use self::parts::reliability;
+pub use self::prefs::prefs;
+pub use self::run::run;
+use super::{Report, ReportError};
+
+/// What a path holds.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Input {
+    /// An `uapa experiment` folder.
+    Experiment(PathBuf),
+    /// An `uapa train` run directory.
+    Run(PathBuf),
+    /// Label files or a preference set.
+    Prefs(PathBuf),
+}
+
+/// Detects what `path` holds.
+pub fn detect(path: &Path) -> Result<Input, ReportError> {
+    if path.join("experiment.toml").is_file() {
+        Ok(Input::Experiment(path.into()))
+    } else if path.join("results.json").is_file() && path.join("rounds").is_dir() {
+        Ok(Input::Run(path.into()))
+    } else if path.exists() {
+        Ok(Input::Prefs(path.into()))
+    } else {
+        Err(ReportError::Input(format!(
+            "{} does not exist; give an experiment folder, a run directory (uapa train) or labels",
+            path.display()
+        )))
+    }
+}
+
+/// The report of an input.
+pub fn build(input: &Input, dataset: Option<&Path>) -> Result<Report, ReportError> {
+    match input {
+        Input::Experiment(d) => experiment(d),
+        Input::Run(d) => run(d),
+        Input::Prefs(p) => prefs(p, dataset),
+    }
+}

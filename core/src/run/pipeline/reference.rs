@@ -1,0 +1,155 @@
+//! Stage 3, the BC reference π_ref: a diffusion (or GMM) policy trained on the data once per
+//! seed and settings, cached in the work folder; and its rollouts, which the paper's
+//! manipulation protocol labels instead of the data.
+
+use std::path::{Path, PathBuf};
+
+use super::data::sha_of;
+use super::events::{PipelineError, Progress};
+use super::settings::TrainConfig;
+use crate::align::train::Reference;
+use crate::data::store::TrajectoryStore;
+use crate::envs::EnvKind;
+use crate::io::inspect::{self, Loaded};
+use crate::io::sha256_file;
+use crate::policy::bc::Trainer;
+use crate::policy::gmm::train_gmm;
+use crate::run::dir::RunDir;
+
+/// What identifies a BC reference: the data, the BC settings with the seed, the policy class.
+pub(super) fn reference_key(
+    cfg: &TrainConfig,
+    dataset_sha: &str,
+    gaussian: bool,
+    seed: u64,
+) -> String {
+    let bc = cfg.bc.clone().with_seed(seed);
+    format!(
+        "{}{}{}",
+        dataset_sha,
+        serde_json::to_string(&bc).expect("serialisable"),
+        if gaussian {
+            format!("gmm{}", cfg.gmm_components)
+        } else {
+            String::new()
+        }
+    )
+}
+
+/// The BC reference for `cfg` and `seed`, trained once into `work/bc-<hash>` and reused.
+pub fn reference(
+    cfg: &TrainConfig,
+    store: &TrajectoryStore,
+    dataset_sha: &str,
+    gaussian: bool,
+    seed: u64,
+    work: &Path,
+    progress: &mut dyn FnMut(Progress<'_>),
+) -> Result<Reference, PipelineError> {
+    let bc = cfg.bc.clone().with_seed(seed);
+    let key = reference_key(cfg, dataset_sha, gaussian, seed);
+    let dir = work.join(format!(
+        "{}-{}",
+        if gaussian { "bc-gmm" } else { "bc" },
+        &sha_of(key.as_bytes())[..12]
+    ));
+    let run = RunDir::create(&dir)?;
+    if gaussian {
+        if let Some(p) = run.load_gmm()? {
+            return Ok(Reference::Gmm(p));
+        }
+        progress(Progress::Phase {
+            name: "bc (gmm)",
+            of: bc.steps,
+        });
+        let p = train_gmm(store, &bc, cfg.gmm_components, |s, l| {
+            if s % 20 == 0 {
+                progress(Progress::Tick {
+                    done: s + 1,
+                    msg: format!("nll {l:.3}"),
+                })
+            }
+        });
+        run.save_gmm(&p)?;
+        return Ok(Reference::Gmm(p));
+    }
+    if dir.join("checkpoints/final.json").exists() {
+        return Ok(Reference::Diffusion(run.load_policy()?));
+    }
+    progress(Progress::Phase {
+        name: "bc",
+        of: bc.steps,
+    });
+    let mut t = Trainer::new(store, &bc);
+    while t.step < bc.steps {
+        let l = t.step();
+        if t.step.is_multiple_of(20) {
+            progress(Progress::Tick {
+                done: t.step,
+                msg: format!("loss {l:.4}"),
+            });
+        }
+        if !l.is_finite() {
+            return Err(PipelineError::Config(format!(
+                "BC diverged (loss {l}) at step {}; lower bc.lr",
+                t.step
+            )));
+        }
+    }
+    let p = t.finish();
+    run.save_policy(&p)?;
+    Ok(Reference::Diffusion(p))
+}
+
+/// Rollouts of `reference` (`cfg.data.rollouts` episodes, reset streams from
+/// `cfg.eval.seed + 1 000 000`, apart from the evaluation episodes), cached in `work` as a
+/// D4RL-layout file keyed by the reference and the count. Returns the store, its path and
+/// its sha256.
+pub fn reference_rollouts(
+    cfg: &TrainConfig,
+    env: EnvKind,
+    reference: &Reference,
+    reference_key: &str,
+    work: &Path,
+    progress: &mut dyn FnMut(Progress<'_>),
+) -> Result<(TrajectoryStore, PathBuf, String), PipelineError> {
+    let n = cfg.data.rollouts;
+    let seed = cfg.eval.seed.wrapping_add(1_000_000);
+    let tag = sha_of(format!("{reference_key}rollouts{n}seed{seed}").as_bytes());
+    let p = work.join(format!(
+        "rollouts-{}-{n}-{}.hdf5",
+        env.d4rl_name(),
+        &tag[..12]
+    ));
+    if !p.exists() {
+        progress(Progress::Phase {
+            name: "rollouts",
+            of: n,
+        });
+        let (e, store) = reference.rollouts(env, n, seed)?;
+        progress(Progress::Line(match e.success {
+            Some(s) => format!(
+                "rollouts of the reference: {n} episodes, {} transitions, success {:.0} %",
+                store.len(),
+                100.0 * s
+            ),
+            None => format!(
+                "rollouts of the reference: {n} episodes, {} transitions, return {:.1} ± {:.1}",
+                store.len(),
+                e.mean,
+                e.std
+            ),
+        }));
+        std::fs::create_dir_all(work).map_err(|e| crate::io::ReadError::io(work, e))?;
+        crate::envs::datasets::write_d4rl(&p, &store, env)?;
+    }
+    // Read back even when just written, so a fresh and a cached run align on the same data.
+    let Loaded::Store { store, .. } = inspect::load(&p)? else {
+        return Err(PipelineError::Config(format!(
+            "{} is not a dataset",
+            p.display()
+        )));
+    };
+    let sha = sha256_file(&p).map_err(|e| crate::io::ReadError::io(&p, e))?;
+    Ok((*store, p, sha))
+}

@@ -1,0 +1,353 @@
+//! Stage 5, the alignment rounds (Algorithm 1's loop, run by [`crate::align::protocol`]),
+//! written as a run directory: per-step metrics, per-round files and checkpoints, and the
+//! resumption of a run after its last finished round.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::data::{dataset, env_of};
+use super::eval::{self, TrainResult};
+use super::events::{unreadable_checkpoint, PipelineError, Progress};
+use super::labels::{preferences, preferences_of, store_rows};
+use super::prior;
+use super::reference::{reference, reference_key, reference_rollouts};
+use super::settings::TrainConfig;
+use crate::align::protocol::{run_protocol_from, Event, Resume, RoundResult};
+use crate::align::train::Reference;
+use crate::data::prefs::PreferenceSet;
+use crate::io::{sha256_file, write_atomic};
+use crate::policy::segments::SegmentWindows;
+use crate::run::dir::{Metric, RunDir, Status};
+
+/// [`train`], stopping after `stop_after` more rounds when given (for time-sliced jobs);
+/// `None` is returned when rounds remain.
+pub fn train_rounds(
+    cfg: &TrainConfig,
+    out: &Path,
+    work: &Path,
+    stop_after: Option<usize>,
+    progress: &mut dyn FnMut(Progress<'_>),
+) -> Result<Option<TrainResult>, PipelineError> {
+    let env = env_of(cfg)?;
+    if cfg.data.rollouts > 0 && !cfg.data.labels.is_empty() {
+        return Err(PipelineError::Config(
+            "data.rollouts labels new rollouts with scripted annotators; it cannot be combined with data.labels (label files index the dataset)".into(),
+        ));
+    }
+    let (store, data_path) = dataset(cfg, work, progress)?;
+    // Labels of the data itself are checked before the (slow) reference is trained.
+    let own_labels = if cfg.data.rollouts == 0 {
+        let (set, paths) = preferences(cfg, &store, work)?;
+        set.check_range(store_rows(&set, &store), &data_path)?;
+        Some((set, paths))
+    } else {
+        None
+    };
+    let data_sha = sha256_file(&data_path).map_err(|e| crate::io::ReadError::io(&data_path, e))?;
+    let method = cfg.align.method;
+    let seed = cfg.align.seed;
+    let reference = reference(
+        cfg,
+        &store,
+        &data_sha,
+        method.gaussian(),
+        seed,
+        work,
+        progress,
+    )?;
+    // The trajectories that are labelled and aligned on: the data, or (the paper's protocol
+    // for manipulation) rollouts of the reference trained on it.
+    let (store, data_path, data_sha, set, label_paths) = match own_labels {
+        Some((set, paths)) => (store, data_path, data_sha, set, paths),
+        None => {
+            let key = reference_key(cfg, &data_sha, method.gaussian(), seed);
+            let (ro, ro_path, ro_sha) =
+                reference_rollouts(cfg, env, &reference, &key, work, progress)?;
+            let (set, paths) = preferences_of(cfg, &ro, Some(&ro_sha), work)?;
+            set.check_range(store_rows(&set, &ro), &ro_path)?;
+            (ro, ro_path, ro_sha, set, paths)
+        }
+    };
+    let bcc = reference.bc_config().clone();
+    let (on, an) = match &reference {
+        Reference::Diffusion(p) => (p.obs_norm.clone(), p.act_norm.clone()),
+        Reference::Gmm(p) => (p.obs_norm.clone(), p.act_norm.clone()),
+    };
+    let windows = SegmentWindows::build(
+        &set,
+        &store,
+        &on,
+        &an,
+        bcc.horizon,
+        bcc.obs_steps,
+        cfg.align.stride,
+    )
+    .map_err(|s| {
+        PipelineError::Config(format!(
+            "segment {s} of the labels lies outside {}: labels and dataset do not match",
+            data_path.display()
+        ))
+    })?;
+    let old_config = std::fs::read_to_string(out.join("config.toml")).ok();
+    let run = RunDir::create(out)?;
+    write_config(&run, cfg, &data_path, &data_sha, &label_paths)?;
+    let same = old_config
+        .is_some_and(|o| std::fs::read_to_string(out.join("config.toml")).is_ok_and(|n| n == o));
+    let resume = if same {
+        resume_state(&run, cfg, &reference, &windows)?
+    } else {
+        None
+    };
+    let first = resume.as_ref().map_or(0, |r| r.done.len());
+    if first > 0 {
+        progress(Progress::Line(format!(
+            "resuming {} after round {}",
+            out.display(),
+            first - 1
+        )));
+    }
+    let rounds = cfg.rounds.min(set.rounds().len());
+    if rounds == 0 {
+        return Err(PipelineError::Config("the labels have no rounds".into()));
+    }
+    let total = rounds * cfg.align.steps;
+    let status = |phase: &str, step: usize, finished: bool| Status {
+        phase: phase.into(),
+        step,
+        of: total,
+        finished,
+    };
+    run.write_status(&status("prior", first * cfg.align.steps, false))?;
+    run.truncate_metrics(first * cfg.align.steps)?;
+    let limit = stop_after.map_or(rounds, |n| (first + n).min(rounds));
+    let reference_eval = eval::reference(cfg, env, &reference, progress)?;
+    progress(Progress::Phase {
+        name: method.name(),
+        of: total,
+    });
+    let t0 = std::time::Instant::now();
+    let mut io_err: Option<crate::io::ReadError> = None;
+    let mut on_event = |e: Event<'_>| {
+        let res: crate::io::ReadResult<()> = (|| {
+            match e {
+                Event::Prior { round, losses, net } => {
+                    prior::fitted(&run, round, losses, net, progress)?
+                }
+                Event::Step {
+                    round,
+                    step,
+                    terms,
+                    lr,
+                } => {
+                    let g = round * cfg.align.steps + step;
+                    progress(Progress::Tick {
+                        done: g + 1,
+                        msg: format!("round {round} loss {:.4}", terms.total),
+                    });
+                    progress(Progress::Step {
+                        round,
+                        step: g,
+                        terms,
+                        lr,
+                    });
+                    if step % 5 == 0 || step + 1 == cfg.align.steps {
+                        let mut t = std::collections::BTreeMap::new();
+                        t.insert("mle".into(), terms.mle);
+                        t.insert("prior".into(), terms.prior);
+                        t.insert("bc".into(), terms.bc);
+                        t.insert("abar".into(), terms.abar);
+                        t.insert("mean_abs_advantage".into(), terms.mean_abs_advantage);
+                        run.append_metric(&Metric {
+                            step: g,
+                            round,
+                            loss: terms.total,
+                            lr,
+                            steps_per_s: (g + 1) as f64 / t0.elapsed().as_secs_f64(),
+                            terms: t,
+                        })?;
+                        run.write_status(&status("align", g + 1, false))?;
+                    }
+                }
+                Event::Round(r, theta) => {
+                    write_round(&run, &set, r)?;
+                    let ck = run.path.join(format!("checkpoints/theta-r{}.bpk", r.round));
+                    match theta {
+                        Reference::Diffusion(p) => crate::run::dir::save_module(&ck, &p.model)?,
+                        Reference::Gmm(p) => crate::run::dir::save_module(&ck, &p.model)?,
+                    }
+                    // Written last: its presence marks the round as finished.
+                    let p = run.path.join(format!("rounds/r{}/result.json", r.round));
+                    write_atomic(&p, &serde_json::to_vec(r).expect("serialisable"))
+                        .map_err(|e| crate::io::ReadError::io(&p, e))?;
+                    if let Some(line) = eval::round_line(r) {
+                        progress(Progress::Line(line));
+                    }
+                    progress(Progress::Round {
+                        result: r,
+                        step: (r.round + 1) * cfg.align.steps,
+                    });
+                }
+                Event::Frame { round, frame } => progress(Progress::Frame {
+                    round: Some(round),
+                    frame,
+                }),
+            }
+            Ok(())
+        })();
+        if let Err(e) = res {
+            io_err.get_or_insert(e);
+        }
+    };
+    let eval = (cfg.eval.episodes > 0).then_some((env, cfg.eval.episodes, cfg.eval.seed));
+    let results = run_protocol_from(
+        reference,
+        &set,
+        windows,
+        &cfg.align,
+        limit,
+        eval,
+        resume,
+        &mut on_event,
+    )?;
+    if let Some(e) = io_err {
+        return Err(e.into());
+    }
+    if results.len() < rounds {
+        run.write_status(&status("align", results.len() * cfg.align.steps, false))?;
+        return Ok(None);
+    }
+    let res = eval::result(cfg, env, &results, reference_eval.as_ref());
+    let p = run.path.join("results.json");
+    write_atomic(&p, &serde_json::to_vec_pretty(&res).expect("serialisable"))
+        .map_err(|e| crate::io::ReadError::io(&p, e))?;
+    run.write_status(&status("done", total, true))?;
+    Ok(Some(res))
+}
+
+/// The finished rounds of an existing run directory and the checkpoints after the last one.
+fn resume_state(
+    run: &RunDir,
+    cfg: &TrainConfig,
+    reference: &Reference,
+    windows: &SegmentWindows,
+) -> Result<Option<Resume>, PipelineError> {
+    use burn::module::Module;
+    let mut done: Vec<RoundResult> = Vec::new();
+    while let Ok(b) = std::fs::read(run.path.join(format!("rounds/r{}/result.json", done.len()))) {
+        match serde_json::from_slice(&b) {
+            Ok(r) => done.push(r),
+            Err(_) => break,
+        }
+    }
+    let Some(last) = done.len().checked_sub(1) else {
+        return Ok(None);
+    };
+    let bad = unreadable_checkpoint;
+    let ck = run.path.join(format!("checkpoints/theta-r{last}.bpk"));
+    let theta = match reference {
+        Reference::Diffusion(p) => {
+            let mut p = p.clone();
+            p.model = p
+                .model
+                .clone()
+                .try_load_file(&ck)
+                .map_err(|e| bad(&ck, e.to_string()))?;
+            Reference::Diffusion(p)
+        }
+        Reference::Gmm(p) => {
+            let mut p = p.clone();
+            p.model = p
+                .model
+                .clone()
+                .try_load_file(&ck)
+                .map_err(|e| bad(&ck, e.to_string()))?;
+            Reference::Gmm(p)
+        }
+    };
+    let prior_net = prior::resume_net(run, cfg, windows, last)?;
+    Ok(Some(Resume {
+        done,
+        theta,
+        prior_net,
+    }))
+}
+
+fn write_config(
+    run: &RunDir,
+    cfg: &TrainConfig,
+    dataset: &Path,
+    sha: &str,
+    labels: &[PathBuf],
+) -> crate::io::ReadResult<()> {
+    #[derive(Serialize)]
+    struct RunInfo<'a> {
+        version: u32,
+        dataset: &'a Path,
+        dataset_sha256: &'a str,
+        labels: Vec<(String, String)>,
+    }
+    #[derive(Serialize)]
+    struct File<'a> {
+        run: RunInfo<'a>,
+        #[serde(flatten)]
+        cfg: &'a TrainConfig,
+    }
+    let labels = labels
+        .iter()
+        .map(|p| {
+            (
+                p.display().to_string(),
+                sha256_file(p).unwrap_or_else(|_| "(folder)".into()),
+            )
+        })
+        .collect();
+    let p = run.path.join("config.toml");
+    let text = toml::to_string_pretty(&File {
+        run: RunInfo {
+            version: crate::run::dir::RUN_VERSION,
+            dataset,
+            dataset_sha256: sha,
+            labels,
+        },
+        cfg,
+    })
+    .map_err(|e| crate::io::ReadError::Value {
+        path: p.clone(),
+        key: "/".into(),
+        detail: e.to_string(),
+        hint: "this is a bug in uapa".into(),
+    })?;
+    write_atomic(&p, text.as_bytes()).map_err(|e| crate::io::ReadError::io(&p, e))
+}
+
+fn write_round(run: &RunDir, set: &PreferenceSet, r: &RoundResult) -> crate::io::ReadResult<()> {
+    let dir = run.path.join(format!("rounds/r{}", r.round));
+    std::fs::create_dir_all(&dir).map_err(|e| crate::io::ReadError::io(&dir, e))?;
+    let mut seg = String::from("segment,start,len,alpha,beta,advantage\n");
+    for (i, s) in set.segments.iter().enumerate() {
+        let (a, b) = r.priors.get(i).copied().unwrap_or((f64::NAN, f64::NAN));
+        seg.push_str(&format!(
+            "{i},{},{},{a},{b},{}\n",
+            s.start, s.len, r.advantages[i]
+        ));
+    }
+    let p = dir.join("segments.csv");
+    write_atomic(&p, seg.as_bytes()).map_err(|e| crate::io::ReadError::io(&p, e))?;
+    let mut pairs = String::from("pair,first,second,y,margin,contradicts\n");
+    for m in &r.margins {
+        let pr = set.pairs[m.pair as usize];
+        pairs.push_str(&format!(
+            "{},{},{},{},{},{}\n",
+            m.pair, pr.a, pr.b, m.y, m.margin, m.contradicts
+        ));
+    }
+    let p = dir.join("pairs.csv");
+    write_atomic(&p, pairs.as_bytes()).map_err(|e| crate::io::ReadError::io(&p, e))?;
+    if let Some(e) = &r.eval {
+        let p = dir.join("eval.json");
+        write_atomic(&p, &serde_json::to_vec_pretty(e).expect("serialisable"))
+            .map_err(|e| crate::io::ReadError::io(&p, e))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,172 @@
+//! What `uapa train` is told: [`TrainConfig`] and its tables (`[data]`, `[data.generate]`,
+//! `[data.label]`, `[eval]`; `[bc]` and `[align]` are the policy's and the method's own).
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::events::PipelineError;
+use crate::align::method::AlignConfig;
+use crate::policy::config::BcConfig;
+
+/// Where the data comes from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataSpec {
+    /// Environment: `halfcheetah`, `hopper`, or a manipulation task (`lift`; `can`,
+    /// `square`, `transport`, `kitchen` with a `dataset`).
+    pub env: String,
+    /// A D4RL-layout HDF5 file; when absent the data is generated (`generate`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dataset: Option<PathBuf>,
+    /// Generation settings when no dataset is given.
+    #[serde(default)]
+    pub generate: GenerateSettings,
+    /// Label files (Uni-RLHF / Preference-Transformer pickles or folders, preference sets);
+    /// when absent scripted annotators label the data (`label`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub labels: Vec<PathBuf>,
+    /// Scripted-annotator settings when no labels are given.
+    #[serde(default)]
+    pub label: LabelSettings,
+    /// The paper's protocol for the manipulation tasks: roll the BC reference (trained on
+    /// the data above) out for this many episodes and label and align on those rollouts
+    /// instead of on the data. 0 (the default): label the data itself.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub rollouts: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
+/// Dataset generation settings (see `uapa datasets generate`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GenerateSettings {
+    /// `random`, `medium`, `medium-replay`, `expert` or `medium-expert` (locomotion);
+    /// `scripted` (manipulation: graded scripted demonstrations, [`crate::envs::demos`]).
+    pub kind: String,
+    /// Transitions.
+    pub steps: usize,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Default for GenerateSettings {
+    fn default() -> Self {
+        GenerateSettings {
+            kind: "medium-replay".into(),
+            steps: 20_000,
+            seed: 42,
+        }
+    }
+}
+
+/// Scripted labelling settings (see `uapa label`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LabelSettings {
+    /// Annotator groups.
+    pub groups: usize,
+    /// Rounds.
+    pub rounds: usize,
+    /// Voters per group.
+    pub voters: u32,
+    /// Pairs drawn.
+    pub pairs: usize,
+    /// Segment length.
+    pub segment_len: usize,
+    /// Noise model(s), comma-separated (e.g. `reversal:0.2:0.5`).
+    pub noise: String,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Default for LabelSettings {
+    fn default() -> Self {
+        LabelSettings {
+            groups: 4,
+            rounds: 4,
+            voters: 1,
+            pairs: 500,
+            segment_len: 64,
+            noise: "reversal:0.2:0.5".into(),
+            seed: 42,
+        }
+    }
+}
+
+/// Evaluation settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvalSettings {
+    /// Episodes after every round (0: no evaluation).
+    pub episodes: usize,
+    /// Seed of the evaluation episodes.
+    pub seed: u64,
+}
+
+impl Default for EvalSettings {
+    fn default() -> Self {
+        EvalSettings {
+            episodes: 5,
+            seed: 42,
+        }
+    }
+}
+
+/// Everything `uapa train` needs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Data and labels.
+    pub data: DataSpec,
+    /// Rounds to run (at most the labels' rounds).
+    #[serde(default = "default_rounds")]
+    pub rounds: usize,
+    /// BC reference settings (windows, network, steps); its seed is replaced by the
+    /// alignment seed so each seed has its own reference.
+    #[serde(
+        default = "BcConfig::new",
+        deserialize_with = "crate::run::config::deserialize_defaulted"
+    )]
+    pub bc: BcConfig,
+    /// Mixture components of the Gaussian (BET-like) reference.
+    #[serde(default = "default_components")]
+    pub gmm_components: usize,
+    /// Alignment settings.
+    #[serde(
+        default = "AlignConfig::new",
+        deserialize_with = "crate::run::config::deserialize_defaulted"
+    )]
+    pub align: AlignConfig,
+    /// Evaluation.
+    #[serde(default)]
+    pub eval: EvalSettings,
+}
+
+impl TrainConfig {
+    /// Reads a train config (or an experiment config, whose grid keys `methods`, `seeds`,
+    /// `noise` and `slurm` are left out) from a TOML file.
+    pub fn from_file(path: &Path) -> Result<Self, PipelineError> {
+        let text = std::fs::read_to_string(path).map_err(|e| crate::io::ReadError::io(path, e))?;
+        let bad = |e: String| PipelineError::Config(format!("{}: {e}", path.display()));
+        let mut table: toml::Table =
+            toml::from_str(&text).map_err(|e| bad(format!("not TOML: {e}")))?;
+        for k in ["methods", "seeds", "noise", "slurm"] {
+            table.remove(k);
+        }
+        toml::Value::Table(table)
+            .try_into()
+            .map_err(|e| bad(format!("not a train config: {e}")))
+    }
+}
+
+fn default_rounds() -> usize {
+    4
+}
+
+fn default_components() -> usize {
+    5
+}
