@@ -73,7 +73,8 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Export { path, to, table } => {
-            let mut df = match (inspect::load(&path)?, table) {
+            // Unchecked: exporting damaged data is how one looks at it elsewhere.
+            let mut df = match (inspect::load_unchecked(&path)?, table) {
                 (Loaded::Store { store, .. }, None | Some(Table::Transitions)) => {
                     frames::transitions(&store)?
                 }

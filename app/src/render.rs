@@ -34,6 +34,13 @@ fn dataset(d: &DatasetSummary) -> String {
         let _ = writeln!(w, "  env            {e}");
     }
     let _ = writeln!(w, "  transitions    {}", d.transitions);
+    if let Some(n) = &d.nonfinite {
+        let _ = writeln!(
+            w,
+            "  NOT FINITE     {} values in {} rows; first: `{}` {}. Commands that compute refuse this file",
+            n.count, n.rows, n.first.key, n.first
+        );
+    }
     let _ = writeln!(
         w,
         "  episodes       {}  (terminal {}, timeout {}, partial {}{})",
@@ -123,6 +130,12 @@ fn prefs(p: &PrefSummary) -> String {
             g.tie,
             g.total,
             pct(g.tie)
+        );
+    }
+    if let Some(n) = p.metadata.get(uapa_core::io::labels::SELF_PAIRS_KEY) {
+        let _ = writeln!(
+            w,
+            "  note           {n} queries compared a segment with itself and were left out"
         );
     }
     if let Some(u) = p

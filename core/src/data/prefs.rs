@@ -18,6 +18,10 @@ pub const PREFSET_FORMAT: &str = "uapa.prefset";
 /// Current on-disk version; readers refuse newer versions.
 pub const PREFSET_VERSION: u32 = 1;
 
+/// The most votes one pair may hold over every group and round (first + second + tie):
+/// per-pair sums downstream (diagnostics, losses) are then safe in `u32` arithmetic.
+pub const MAX_PAIR_VOTES: u64 = u32::MAX as u64;
+
 /// Which rows a segment's `start` counts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -186,6 +190,9 @@ pub struct PreferenceSet {
     pair_index: HashMap<(u32, u32), u32>,
     #[serde(skip)]
     vote_index: HashMap<(u32, u16, u16), usize>,
+    /// Votes per pair over every group and round (first + second + tie).
+    #[serde(skip)]
+    pair_totals: Vec<u64>,
 }
 
 /// Errors building, merging or loading preference sets.
@@ -218,6 +225,30 @@ pub enum PrefError {
     /// Too many groups or pairs for the on-disk widths.
     #[error("too many {0} for one preference set")]
     TooMany(&'static str),
+    /// A pair of a segment with itself says nothing about preferences.
+    #[error("segment {start}+{len} is compared with itself; a pair needs two different segments")]
+    SelfPair {
+        /// First row of the segment.
+        start: u64,
+        /// Its length.
+        len: u32,
+    },
+    /// A segment without steps.
+    #[error("a segment starting at row {start} has length 0; segments need at least one step")]
+    EmptySegment {
+        /// First row of the segment.
+        start: u64,
+    },
+    /// More votes on one pair than [`MAX_PAIR_VOTES`].
+    #[error(
+        "pair {pair} would hold {total} votes, more than the {MAX_PAIR_VOTES} one pair may hold"
+    )]
+    TooManyVotes {
+        /// Pair id.
+        pair: u32,
+        /// Its votes after the change.
+        total: u64,
+    },
 }
 
 impl PreferenceSet {
@@ -236,6 +267,7 @@ impl PreferenceSet {
             seg_index: HashMap::new(),
             pair_index: HashMap::new(),
             vote_index: HashMap::new(),
+            pair_totals: Vec::new(),
         }
     }
 
@@ -283,6 +315,31 @@ impl PreferenceSet {
         if group as usize >= self.groups.len() {
             return Err(PrefError::NoGroup(group));
         }
+        for s in [first, second] {
+            if s.len == 0 {
+                return Err(PrefError::EmptySegment { start: s.start });
+            }
+        }
+        if first == second {
+            return Err(PrefError::SelfPair {
+                start: first.start,
+                len: first.len,
+            });
+        }
+        // Checked before anything changes, so a refused vote leaves the set as it was.
+        let known = |s: &Segment| self.seg_index.get(s).copied();
+        if let (Some(a), Some(b)) = (known(&first), known(&second)) {
+            let p = self
+                .pair_index
+                .get(&(a, b))
+                .or_else(|| self.pair_index.get(&(b, a)));
+            if let Some(&p) = p {
+                let total = self.pair_votes(p) + n as u64;
+                if total > MAX_PAIR_VOTES {
+                    return Err(PrefError::TooManyVotes { pair: p, total });
+                }
+            }
+        }
         let a = self.segment_id(first)?;
         let b = self.segment_id(second)?;
         let (pair, vote) = if let Some(&p) = self.pair_index.get(&(a, b)) {
@@ -293,6 +350,7 @@ impl PreferenceSet {
             let p = u32::try_from(self.pairs.len()).map_err(|_| PrefError::TooMany("pairs"))?;
             self.pairs.push(Pair { a, b });
             self.pair_index.insert((a, b), p);
+            self.pair_totals.resize(self.pairs.len(), 0);
             (p, vote)
         };
         let slot = match self.vote_index.get(&(pair, group, round)) {
@@ -317,7 +375,24 @@ impl PreferenceSet {
             Vote::Second => v.second += n,
             Vote::Tie => v.tie += n,
         }
+        if let Some(t) = self.pair_totals.get_mut(pair as usize) {
+            *t += n as u64;
+        }
         Ok(pair)
+    }
+
+    /// All votes on pair `p` over every group and round, in `u64` (never overflows: each
+    /// tally is a `u32` and a set holds fewer than 2³² tallies).
+    pub fn pair_votes(&self, p: u32) -> u64 {
+        match self.pair_totals.get(p as usize) {
+            Some(&t) => t,
+            None => self
+                .votes
+                .iter()
+                .filter(|v| v.pair == p)
+                .map(|v| v.first as u64 + v.second as u64 + v.tie as u64)
+                .sum(),
+        }
     }
 
     /// Takes back `n` votes of `group` in `round` on pair `pair` (as stored: `First` means
@@ -344,6 +419,9 @@ impl PreferenceSet {
             return Err(PrefError::NoVote { pair, group, round });
         }
         *c -= n;
+        if let Some(t) = self.pair_totals.get_mut(pair as usize) {
+            *t -= n as u64;
+        }
         if v.first + v.second + v.tie == 0 {
             self.votes.remove(slot);
             self.reindex();
@@ -499,5 +577,11 @@ impl PreferenceSet {
             .enumerate()
             .map(|(i, v)| ((v.pair, v.group, v.round), i))
             .collect();
+        self.pair_totals = vec![0; self.pairs.len()];
+        for v in &self.votes {
+            if let Some(t) = self.pair_totals.get_mut(v.pair as usize) {
+                *t += v.first as u64 + v.second as u64 + v.tie as u64;
+            }
+        }
     }
 }

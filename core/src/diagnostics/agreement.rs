@@ -15,7 +15,7 @@ use crate::data::prefs::PreferenceSet;
 pub fn fleiss_kappa<I: IntoIterator<Item = [u32; 3]>>(items: I) -> Option<f64> {
     let (mut pbar, mut n_items, mut totals, mut all) = (0.0, 0usize, [0.0f64; 3], 0.0);
     for c in items {
-        let n: u32 = c.iter().sum();
+        let n: u64 = c.iter().map(|&x| x as u64).sum();
         if n < 2 {
             continue;
         }
@@ -44,7 +44,7 @@ pub fn fleiss_kappa<I: IntoIterator<Item = [u32; 3]>>(items: I) -> Option<f64> {
 pub fn krippendorff_alpha<I: IntoIterator<Item = [u32; 3]>>(items: I) -> Option<f64> {
     let mut o = [[0.0f64; 3]; 3];
     for c in items {
-        let m: u32 = c.iter().sum();
+        let m: u64 = c.iter().map(|&x| x as u64).sum();
         if m < 2 {
             continue;
         }

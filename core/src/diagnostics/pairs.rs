@@ -175,13 +175,15 @@ pub fn pair_stats(set: &PreferenceSet, v: &Validated, by: &ByPair) -> Vec<PairSt
     (0..set.pairs.len())
         .map(|p| {
             let rows: Vec<&Votes> = by.votes(set, p).collect();
-            let (mut raw, mut wt) = ([0u32; 3], [0.0f64; 3]);
+            // u64: a file's counts are bounded per pair (MAX_PAIR_VOTES), a set built in
+            // code need not be.
+            let (mut raw, mut wt) = ([0u64; 3], [0.0f64; 3]);
             let mut per_group = vec![[0.0f64; 3]; ng];
             for x in &rows {
                 let w = v.weight(x.group, x.round);
-                raw[0] += x.first;
-                raw[1] += x.second;
-                raw[2] += x.tie;
+                raw[0] += x.first as u64;
+                raw[1] += x.second as u64;
+                raw[2] += x.tie as u64;
                 wt[0] += w * x.first as f64;
                 wt[1] += w * x.second as f64;
                 wt[2] += w * x.tie as f64;
@@ -209,9 +211,10 @@ pub fn pair_stats(set: &PreferenceSet, v: &Validated, by: &ByPair) -> Vec<PairSt
             let seq = round_majorities(&rows);
             PairStats {
                 pair: p as u32,
-                first: raw[0],
-                second: raw[1],
-                tie: raw[2],
+                // Within u32 for every set add_vote or a reader built (MAX_PAIR_VOTES).
+                first: raw[0].min(u32::MAX as u64) as u32,
+                second: raw[1].min(u32::MAX as u64) as u32,
+                tie: raw[2].min(u32::MAX as u64) as u32,
                 majority,
                 majority_share: if total > 0.0 {
                     c.iter().cloned().fold(0.0, f64::max) / total

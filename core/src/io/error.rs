@@ -94,12 +94,14 @@ pub enum ReadError {
         space: String,
     },
     /// A pickle was refused by the restricted reader.
-    #[error("{}: {source}. The file is not a plain numpy-array or list pickle; uapa never runs code from pickles", path.display())]
+    // The cause is part of the message and deliberately not the error's `source`, so a
+    // printed chain (`{:#}`) says it once.
+    #[error("{}: {reason}. The file is not a plain numpy-array or list pickle; uapa never runs code from pickles", path.display())]
     Pickle {
         /// The file.
         path: PathBuf,
         /// The reader's reason.
-        source: PickleError,
+        reason: PickleError,
     },
     /// The format could not be recognised.
     #[error("{}: {detail}", path.display())]
@@ -110,12 +112,12 @@ pub enum ReadError {
         detail: String,
     },
     /// An I/O error while reading or writing.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {reason}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
+        /// The OS error (in the message, not the `source`, so it is said once).
+        reason: std::io::Error,
     },
     /// An HDF5 library error at a specific key.
     #[error("{}: HDF5 error at `{key}`: {reason}", path.display())]
@@ -126,6 +128,16 @@ pub enum ReadError {
         key: String,
         /// What the library said.
         reason: String,
+    },
+    /// A dataset holds NaN or infinite values ([`crate::io::validate`]).
+    #[error("{}: `{key}`: {detail}. The data are not finite there: repair or drop those rows before computing on them (`uapa inspect` reports them)", path.display())]
+    NonFinite {
+        /// The file.
+        path: PathBuf,
+        /// The column group (`observations`, `actions`, `rewards`, …).
+        key: String,
+        /// The first offending value, its row, column, key and episode, and the totals.
+        detail: String,
     },
     /// The preference sets read could not be combined (merging, groups).
     #[error(transparent)]
@@ -144,7 +156,7 @@ impl ReadError {
     pub fn io(path: &Path, source: std::io::Error) -> Self {
         ReadError::Io {
             path: path.to_path_buf(),
-            source,
+            reason: source,
         }
     }
 

@@ -126,6 +126,9 @@ pub struct DatasetSummary {
     pub masks: BTreeMap<String, usize>,
     /// Metadata from the file.
     pub metadata: BTreeMap<String, String>,
+    /// NaN or infinite values, when there are any: computing commands refuse such data.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nonfinite: Option<Box<super::validate::NonFiniteReport>>,
 }
 
 /// Per-group label counts.
@@ -225,6 +228,7 @@ pub fn summarise_store(
         obs_keys: store.obs_keys.clone(),
         masks,
         metadata: store.metadata.clone(),
+        nonfinite: super::validate::scan(store).map(Box::new),
     }
 }
 
@@ -288,8 +292,19 @@ pub enum Loaded {
     },
 }
 
-/// Loads whatever `path` holds.
+/// Loads whatever `path` holds, for computing on it: a dataset must pass
+/// [`super::validate::check_store`] (finite values, consistent episodes).
 pub fn load(path: &Path) -> ReadResult<Loaded> {
+    let l = load_unchecked(path)?;
+    if let Loaded::Store { store, .. } = &l {
+        super::validate::check_store(store, path)?;
+    }
+    Ok(l)
+}
+
+/// [`load`] without the dataset checks, for looking at damaged data (`uapa inspect`,
+/// `uapa export`).
+pub fn load_unchecked(path: &Path) -> ReadResult<Loaded> {
     Ok(match detect(path)? {
         Detected::D4rl => {
             let store = d4rl::read(path, &d4rl::ReadOptions::default())?;
@@ -334,7 +349,7 @@ fn env_from_filename(path: &Path) -> Option<String> {
 
 /// Loads `path` and summarises it.
 pub fn inspect(path: &Path) -> ReadResult<Summary> {
-    Ok(match load(path)? {
+    Ok(match load_unchecked(path)? {
         Loaded::Store {
             store,
             format,

@@ -153,11 +153,13 @@ pub fn detect(path: &Path) -> ReadResult<Option<LabelFiles>> {
         let (i1, i2) = (file("indices_1"), file("indices_2"));
         for p in [&i1, &i2] {
             if !p.exists() {
+                // Named after what was given (a file in the working folder has an empty
+                // parent, which made this read `: missing …`).
                 return Err(ReadError::MissingKey {
-                    path: dir.clone(),
+                    path: path.to_path_buf(),
                     key: p.file_name().unwrap().to_string_lossy().into_owned(),
                     found: None,
-                    hint: "Uni-RLHF labels come with indices_1_* and indices_2_* files of the same name tail".into(),
+                    hint: "Uni-RLHF labels come with indices_1_* and indices_2_* files of the same name tail, in the same folder".into(),
                 });
             }
         }
@@ -215,9 +217,9 @@ fn read_pickle(path: &Path) -> ReadResult<Value> {
             path: path.to_path_buf(),
         });
     }
-    pickle::read(&bytes).map_err(|source| ReadError::Pickle {
+    pickle::read(&bytes).map_err(|reason| ReadError::Pickle {
         path: path.to_path_buf(),
-        source,
+        reason,
     })
 }
 
@@ -348,6 +350,14 @@ pub fn import(files: &LabelFiles, opts: &ImportOptions) -> ReadResult<Preference
         }
     }
     let len = opts.segment_len.unwrap_or(files.segment_len);
+    if len == 0 {
+        return Err(ReadError::Value {
+            path: files.labels.clone(),
+            key: "segment length".into(),
+            detail: "segments of length 0 hold no steps".into(),
+            hint: "give --segment-len N with N ≥ 1 (or fix the len_ part of the file name)".into(),
+        });
+    }
     let mut set = PreferenceSet::new(files.env.clone(), index_space_for(files.env.as_deref()));
     let mut sources = Vec::new();
     for p in [&files.labels, &files.indices_1, &files.indices_2] {
@@ -371,7 +381,14 @@ pub fn import(files: &LabelFiles, opts: &ImportOptions) -> ReadResult<Preference
             note: String::new(),
         })
         .expect("a fresh set has no groups");
+    // A query of a segment with itself carries no preference (one such query is in the
+    // published pen-human-v1 indices): it is left out and said in the set's metadata.
+    let mut self_pairs = Vec::new();
     for (k, vote) in votes.into_iter().enumerate() {
+        if i1[k] == i2[k] {
+            self_pairs.push(k);
+            continue;
+        }
         let a = Segment {
             start: i1[k] as u64,
             len,
@@ -389,6 +406,18 @@ pub fn import(files: &LabelFiles, opts: &ImportOptions) -> ReadResult<Preference
             })?;
     }
     set.metadata.insert("segment_len".into(), len.to_string());
+    if !self_pairs.is_empty() {
+        let shown: Vec<String> = self_pairs.iter().take(5).map(|k| k.to_string()).collect();
+        set.metadata.insert(
+            SELF_PAIRS_KEY.into(),
+            format!(
+                "{} (label positions {}{})",
+                self_pairs.len(),
+                shown.join(", "),
+                if self_pairs.len() > 5 { ", …" } else { "" }
+            ),
+        );
+    }
     if files.format == LabelFormat::PreferenceTransformer {
         let extra = i1.len() - n;
         set.metadata
@@ -396,6 +425,9 @@ pub fn import(files: &LabelFiles, opts: &ImportOptions) -> ReadResult<Preference
     }
     Ok(set)
 }
+
+/// Metadata key naming the queries of a segment with itself that an import left out.
+pub const SELF_PAIRS_KEY: &str = "import/self_pairs_skipped";
 
 /// Checks that every labelled segment of `files` fits in an index space of `rows` rows,
 /// naming the index file and position of the first that does not.

@@ -7,6 +7,7 @@
 //! | [`prefset`] | the `uapa.prefset` JSON of a [`PreferenceSet`](crate::data::prefs::PreferenceSet) |
 //! | [`tables`] | DataFrames as Parquet / CSV |
 //! | [`inspect`] | what a path holds (format detection), loading it, and the summaries `uapa inspect` prints |
+//! | [`validate`] | the checks every dataset passes before it is computed on (finite values, episodes) |
 //! | [`error`] | [`ReadError`] |
 //!
 //! Every reader returns [`ReadError`], which names the file, the key, what was expected and
@@ -23,6 +24,7 @@ pub mod pickle;
 pub mod prefset;
 pub mod robomimic;
 pub mod tables;
+pub mod validate;
 
 pub use error::{ReadError, ReadResult};
 

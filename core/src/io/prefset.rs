@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use super::error::{ReadError, ReadResult};
-use crate::data::prefs::{PreferenceSet, PREFSET_FORMAT, PREFSET_VERSION};
+use crate::data::prefs::{PreferenceSet, MAX_PAIR_VOTES, PREFSET_FORMAT, PREFSET_VERSION};
 
 impl PreferenceSet {
     /// Checks that every segment fits in an index space of `rows` rows.
@@ -72,11 +72,15 @@ impl PreferenceSet {
                 hint: "upgrade uapa to read files written by a newer version".into(),
             });
         }
-        let mut set: PreferenceSet = serde_json::from_value(v).map_err(|e| ReadError::Value {
-            path: path.to_path_buf(),
-            key: "/".into(),
-            detail: e.to_string(),
-            hint: "the file does not follow docs/formats/prefset.md".into(),
+        // Through serde_path_to_error, so the error names the entry (`votes[3].first`).
+        let mut set: PreferenceSet = serde_path_to_error::deserialize(v).map_err(|e| {
+            let key = e.path().to_string();
+            ReadError::Value {
+                path: path.to_path_buf(),
+                key: if key == "." { "/".into() } else { key },
+                detail: e.into_inner().to_string(),
+                hint: "the file does not follow docs/formats/prefset.md".into(),
+            }
         })?;
         validate(&set, path)?;
         set.reindex();
@@ -84,31 +88,55 @@ impl PreferenceSet {
     }
 }
 
-/// Checks the references inside a set read from `path`: pairs name segments, votes name
-/// pairs and groups, one tally per pair, group and round.
+/// Checks the structure of a set read from `path`: every segment has steps and appears
+/// once, pairs name two different segments, votes name pairs and groups, one tally per
+/// pair, group and round, and no pair holds more than [`MAX_PAIR_VOTES`] votes (so the
+/// per-pair sums downstream cannot overflow). The error names the first offending entry.
 fn validate(set: &PreferenceSet, path: &Path) -> ReadResult<()> {
-    let bad = |key: &str, detail: String| ReadError::Value {
+    let bad = |key: String, detail: String| ReadError::Value {
         path: path.to_path_buf(),
-        key: key.into(),
+        key,
         detail,
         hint: "the file was edited or corrupted; regenerate it".into(),
     };
-    let ns = set.segments.len() as u32;
-    for (i, p) in set.pairs.iter().enumerate() {
-        if p.a >= ns || p.b >= ns {
+    let mut first_of = std::collections::HashMap::new();
+    for (i, s) in set.segments.iter().enumerate() {
+        if s.len == 0 {
             return Err(bad(
-                &format!("pairs[{i}]"),
-                format!("refers to segment {} of {ns}", p.a.max(p.b)),
+                format!("segments[{i}].len"),
+                format!("segment starting at row {} has length 0", s.start),
+            ));
+        }
+        if let Some(j) = first_of.insert(*s, i) {
+            return Err(bad(
+                format!("segments[{i}]"),
+                format!("the same segment as segments[{j}] ({}+{})", s.start, s.len),
             ));
         }
     }
-    let np = set.pairs.len() as u32;
-    let ng = set.groups.len() as u16;
-    let mut seen = std::collections::HashSet::new();
-    for (i, v) in set.votes.iter().enumerate() {
-        if v.pair >= np || v.group >= ng {
+    let ns = set.segments.len();
+    for (i, p) in set.pairs.iter().enumerate() {
+        if p.a as usize >= ns || p.b as usize >= ns {
             return Err(bad(
-                &format!("votes[{i}]"),
+                format!("pairs[{i}]"),
+                format!("refers to segment {} of {ns}", p.a.max(p.b)),
+            ));
+        }
+        if p.a == p.b {
+            return Err(bad(
+                format!("pairs[{i}]"),
+                format!("compares segment {} with itself", p.a),
+            ));
+        }
+    }
+    let np = set.pairs.len();
+    let ng = set.groups.len();
+    let mut seen = std::collections::HashSet::new();
+    let mut totals = vec![0u64; np];
+    for (i, v) in set.votes.iter().enumerate() {
+        if v.pair as usize >= np || v.group as usize >= ng {
+            return Err(bad(
+                format!("votes[{i}]"),
                 format!(
                     "refers to pair {} of {np} / group {} of {ng}",
                     v.pair, v.group
@@ -117,9 +145,22 @@ fn validate(set: &PreferenceSet, path: &Path) -> ReadResult<()> {
         }
         if !seen.insert((v.pair, v.group, v.round)) {
             return Err(bad(
-                &format!("votes[{i}]"),
+                format!("votes[{i}]"),
                 "a second tally for the same pair, group and round".into(),
             ));
+        }
+        let t = &mut totals[v.pair as usize];
+        *t += v.first as u64 + v.second as u64 + v.tie as u64;
+        if *t > MAX_PAIR_VOTES {
+            return Err(ReadError::Value {
+                path: path.to_path_buf(),
+                key: format!("votes[{i}]"),
+                detail: format!(
+                    "pair {} holds {t} votes up to here, more than the {MAX_PAIR_VOTES} one pair may hold",
+                    v.pair
+                ),
+                hint: "vote counts this large are not real votes; check how the file was made".into(),
+            });
         }
     }
     Ok(())

@@ -52,7 +52,7 @@ pub fn write(df: &mut DataFrame, path: &Path) -> ReadResult<()> {
         let _ = std::fs::remove_file(&tmp);
         ReadError::Io {
             path: path.to_path_buf(),
-            source: std::io::Error::other(e),
+            reason: std::io::Error::other(e),
         }
     })
 }
