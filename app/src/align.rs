@@ -159,8 +159,8 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
             );
             return Ok(());
         }
-        Some(ExperimentCmd::Collect { dir }) => {
-            let rows = collect(&dir)?;
+        Some(ExperimentCmd::Collect { dir, force }) => {
+            let rows = collect(&dir, force)?;
             crate::outln!(
                 "{}",
                 std::fs::read_to_string(dir.join("results.md")).unwrap_or_default()
@@ -220,7 +220,7 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
         .unwrap_or_else(uapa_core::run::experiment::default_jobs)
         .max(1);
     let rec = crate::record::open(&a.record, "uapa experiment")?;
-    let rows = run_experiment_jobs(&cfg, out, jobs, &mut |p| {
+    let rows = run_experiment_jobs(&cfg, out, jobs, a.force, &mut |p| {
         if let Some(r) = &rec {
             r.progress(&p);
         }

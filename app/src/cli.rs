@@ -255,6 +255,10 @@ pub struct ExperimentArgs {
     /// Where cells run: local (this machine) or slurm (an sbatch job array).
     #[arg(long, default_value = "local", value_parser = ["local", "slurm"])]
     pub backend: String,
+    /// Tabulate finished cells even when a dataset or label file they were computed on has
+    /// changed since (by default that is refused: the table would mix different data).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `uapa experiment <action>`.
@@ -265,10 +269,15 @@ pub enum ExperimentCmd {
         /// Experiment folder.
         dir: PathBuf,
     },
-    /// Build results.{parquet,csv,md} from the cells that have finished.
+    /// Build results.{parquet,csv,md} from the cells that have finished. Refused when a
+    /// dataset or label file has changed since a cell ran on it (each cell records their
+    /// sha256 in its config.toml): rerun those cells, or pass --force.
     Collect {
         /// Experiment folder.
         dir: PathBuf,
+        /// Mix cells whose inputs changed since they ran into the table anyway.
+        #[arg(long)]
+        force: bool,
     },
     /// Run one cell (what each Slurm array task runs).
     RunCell {

@@ -676,6 +676,36 @@ fn experiment_runs_a_grid_and_skips_finished_cells() {
         text(&o.stderr)
     );
     assert_eq!(std::fs::read_to_string(out.join("results.md")).unwrap(), md);
+
+    // The shared labels change under the finished cells: their numbers belong to other data,
+    // so the table refuses to mix them until the cells are rerun or --force is given.
+    let labels = std::fs::read_dir(out.join("shared"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|x| x == "json"))
+        .expect("shared labels");
+    let original = std::fs::read(&labels).unwrap();
+    let mut v: serde_json::Value = serde_json::from_slice(&original).unwrap();
+    v["metadata"]["edited"] = "by hand".into();
+    std::fs::write(&labels, serde_json::to_vec(&v).unwrap()).unwrap();
+    let dir_s = out.to_str().unwrap();
+    for cmd in [&args[..], &["experiment", "collect", dir_s][..]] {
+        let o = run(cmd);
+        assert_eq!(o.status.code(), Some(1), "{}", text(&o.stderr));
+        let e = text(&o.stderr);
+        assert!(
+            e.contains("4 input file(s) changed since their cells ran")
+                && e.contains(labels.file_name().unwrap().to_str().unwrap())
+                && e.contains("diff-cpl-reversal_0.2_0.5-s42")
+                && e.contains("--force"),
+            "{e}"
+        );
+    }
+    let o = run(&["experiment", "collect", dir_s, "--force"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    std::fs::write(&labels, &original).unwrap();
+    let o = run(&["experiment", "collect", dir_s]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
 }
 
 /// Writes Uni-RLHF label pickles exactly as Uni-RLHF does (numpy arrays: `indices_1`,

@@ -134,7 +134,7 @@ pub fn run_experiment(
     dir: &Path,
     progress: &mut dyn FnMut(Progress<'_>),
 ) -> Result<Vec<CellResult>, PipelineError> {
-    run_cells_in_order(cfg, dir, progress)
+    run_cells_in_order(cfg, dir, false, progress)
 }
 
 /// The number of cells to run at once by default: the machine's cores, and at most one per
@@ -156,15 +156,17 @@ pub fn default_jobs() -> usize {
 /// kernels here use one core per cell). Shared inputs (data, labels, BC references) are
 /// prepared first, one after another, so parallel cells only read them. Every cell is
 /// deterministic, so the tables do not depend on `jobs`. Progress of parallel cells is
-/// reported as lines prefixed by the cell's name.
+/// reported as lines prefixed by the cell's name. `force` tabulates finished cells whose
+/// inputs changed since they ran (see [`collect`]).
 pub fn run_experiment_jobs(
     cfg: &ExperimentConfig,
     dir: &Path,
     jobs: usize,
+    force: bool,
     progress: &mut (dyn FnMut(Progress<'_>) + Send),
 ) -> Result<Vec<CellResult>, PipelineError> {
     if jobs <= 1 {
-        return run_cells_in_order(cfg, dir, progress);
+        return run_cells_in_order(cfg, dir, force, progress);
     }
     let (cells, todo) = prepare_experiment(cfg, dir, progress)?;
     let shared = dir.join("shared");
@@ -230,7 +232,7 @@ pub fn run_experiment_jobs(
         }
     }
     // Every cell is finished now: the tables come from the results, in config order.
-    collect(dir)
+    collect(dir, force)
 }
 
 /// Creates `dir` and writes the resolved config as `dir/experiment.toml`, atomically.
@@ -334,7 +336,9 @@ pub fn status(dir: &Path) -> Result<Vec<(Cell, CellState)>, PipelineError> {
 
 /// Builds the tables from whatever cells have finished (cells in config order, so the
 /// result does not depend on where or in which order they ran); returns those cells.
-pub fn collect(dir: &Path) -> Result<Vec<CellResult>, PipelineError> {
+/// Cells whose dataset or label files changed since they ran are refused unless `force`
+/// ([`crate::run::inputs`]).
+pub fn collect(dir: &Path, force: bool) -> Result<Vec<CellResult>, PipelineError> {
     let rows: Vec<CellResult> = status(dir)?
         .into_iter()
         .filter(|(_, s)| *s == CellState::Done)
@@ -349,13 +353,38 @@ pub fn collect(dir: &Path) -> Result<Vec<CellResult>, PipelineError> {
             dir.display()
         )));
     }
+    check_inputs(dir, &rows, force)?;
     write_tables(dir, &rows)?;
     Ok(rows)
+}
+
+/// Refuses to tabulate cells whose recorded inputs differ from the files now on disk, unless
+/// `force`: their numbers would come from other data than the rest of the table.
+fn check_inputs(dir: &Path, rows: &[CellResult], force: bool) -> Result<(), PipelineError> {
+    if force {
+        return Ok(());
+    }
+    let runs: Vec<PathBuf> = rows
+        .iter()
+        .map(|r| dir.join("cells").join(r.cell.name()))
+        .collect();
+    let changed = crate::run::inputs::changed(&runs);
+    if changed.is_empty() {
+        return Ok(());
+    }
+    let list: Vec<String> = changed.iter().map(|c| c.to_string()).collect();
+    Err(PipelineError::Config(format!(
+        "{} input file(s) changed since their cells ran, so the table would mix results of different data:\n  {}\nRerun those cells (delete their folders under {}) or pass --force to mix them anyway",
+        changed.len(),
+        list.join("\n  "),
+        dir.join("cells").display()
+    )))
 }
 
 fn run_cells_in_order(
     cfg: &ExperimentConfig,
     dir: &Path,
+    force: bool,
     progress: &mut dyn FnMut(Progress<'_>),
 ) -> Result<Vec<CellResult>, PipelineError> {
     write_config(cfg, dir)?;
@@ -390,6 +419,7 @@ fn run_cells_in_order(
         };
         out.push(CellResult { cell, result });
     }
+    check_inputs(dir, &out, force)?;
     write_tables(dir, &out)?;
     Ok(out)
 }

@@ -6,6 +6,7 @@
 //! | [`pipeline`] | `uapa train`: one module per stage (data, labels, reference, prior, rounds, evaluation) |
 //! | [`dir`] | run directories: config, metrics, status, checkpoints (the BC layout) |
 //! | [`follow`] | reading a run directory while it is written |
+//! | [`inputs`] | whether the files a finished run was computed on have changed since |
 //! | [`experiment`] | methods × noise settings × seeds, each cell a run directory, and their tables |
 //! | [`slurm`] | an experiment's cells as a Slurm job array |
 //! | [`config`] | partial TOML configs laid over the defaults |
@@ -17,5 +18,6 @@ pub mod config;
 pub mod dir;
 pub mod experiment;
 pub mod follow;
+pub mod inputs;
 pub mod pipeline;
 pub mod slurm;
