@@ -1,5 +1,7 @@
 //! Diagnostics at scale: posteriors + vote entropy + Fleiss' κ over 1 M pairs × 4 groups
-//! (goal: < 1 s on 2 cores), and the full `diagnose` on 100 k pairs.
+//! (goal: < 1 s on 2 cores), and the full `diagnose` on 100 k pairs. Also the cost of one
+//! hand-labelled vote on the 1 M-pair set: rewriting the whole set (how a vote was saved
+//! before the journal) against appending it to the set's journal (fsynced).
 
 use std::hint::black_box;
 
@@ -39,6 +41,21 @@ fn bench(c: &mut Criterion) {
                     .fleiss_kappa,
             )
         })
+    });
+    // A vote on a set of 1 M pairs × 4 groups.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("big.json");
+    big.save(&path).unwrap();
+    g.bench_function("vote_rewrite_whole_set_1M_pairs", |b| {
+        b.iter(|| big.save(&path).unwrap())
+    });
+    // Votes on pairs this group has not voted on (each a new tally), one per iteration.
+    let queue = (0..big.pairs.len() as u32).collect();
+    let mut ls =
+        uapa_core::labels::session::LabelSession::open(&path, big.clone(), "bench", 0, queue)
+            .unwrap();
+    g.bench_function("vote_journal_1M_pairs", |b| {
+        b.iter(|| ls.vote(uapa_core::data::prefs::Vote::First).unwrap())
     });
     g.finish();
 }

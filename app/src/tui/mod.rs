@@ -123,7 +123,12 @@ pub fn prepare(a: &TuiArgs) -> Result<App> {
         _ => None,
     };
     ws.label_path = save;
-    Ok(App::new(ws, keys, session))
+    let notes: Vec<String> = session.iter().flat_map(|s| s.notes().to_vec()).collect();
+    let mut app = App::new(ws, keys, session);
+    if !notes.is_empty() {
+        app.status = notes.join("; ");
+    }
+    Ok(app)
 }
 
 fn is_prefset(p: &std::path::Path) -> bool {
@@ -152,6 +157,18 @@ pub fn run(a: TuiArgs) -> Result<()> {
     let mut terminal = ratatui::try_init().context("cannot take over the terminal")?;
     let res = event_loop(&mut terminal, &mut app, &act_rx);
     ratatui::restore();
+    // Fold the session's vote journal into the set file; if this fails the journal stays
+    // and the next session (or any reader) still has every vote.
+    if let Some(s) = app.label.session.take() {
+        let path = s.path().to_path_buf();
+        if let Err(e) = s.finish() {
+            eprintln!(
+                "warning: the votes are safe in {}, but folding them into {} failed: {e}",
+                uapa_core::io::journal::path_of(&path).display(),
+                path.display()
+            );
+        }
+    }
     res
 }
 

@@ -5,6 +5,7 @@
 //! | [`d4rl`], [`robomimic`] | datasets into [`TrajectoryStore`](crate::data::store::TrajectoryStore)s and back (HDF5 through [`h5`]) |
 //! | [`labels`], [`pickle`] | Uni-RLHF / Preference-Transformer label files (the restricted pickle reader) as a preference set |
 //! | [`prefset`] | the `uapa.prefset` JSON of a [`PreferenceSet`](crate::data::prefs::PreferenceSet) |
+//! | [`journal`] | the append-only vote journal of a labelling session beside a set |
 //! | [`tables`] | DataFrames as Parquet / CSV |
 //! | [`inspect`] | what a path holds (format detection), loading it, and the summaries `uapa inspect` prints |
 //! | [`validate`] | the checks every dataset passes before it is computed on (finite values, episodes) |
@@ -19,6 +20,7 @@ pub mod d4rl;
 pub mod error;
 pub mod h5;
 pub mod inspect;
+pub mod journal;
 pub mod labels;
 pub mod pickle;
 pub mod prefset;

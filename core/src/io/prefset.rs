@@ -39,7 +39,8 @@ impl PreferenceSet {
         super::write_atomic(path, &bytes).map_err(|e| ReadError::io(path, e))
     }
 
-    /// Reads a set written by [`PreferenceSet::save`], checking format, version and references.
+    /// Reads a set written by [`PreferenceSet::save`], checking format, version and references,
+    /// with the votes of its journal ([`super::journal`]) applied when one is beside it.
     pub fn load(path: &Path) -> ReadResult<Self> {
         let bytes = std::fs::read(path).map_err(|e| ReadError::io(path, e))?;
         if bytes.is_empty() {
@@ -84,6 +85,9 @@ impl PreferenceSet {
         })?;
         validate(&set, path)?;
         set.reindex();
+        // Votes of a labelling session not yet folded into the file (crash, or still open).
+        let pending = super::journal::pending(path, &set)?;
+        super::journal::apply(&mut set, &pending.entries, path)?;
         Ok(set)
     }
 }

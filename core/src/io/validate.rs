@@ -136,8 +136,12 @@ pub fn check_store(store: &TrajectoryStore, path: &Path) -> ReadResult<()> {
             path: path.to_path_buf(),
             key: r.first.key.clone(),
             detail: format!(
-                "{} ({} non-finite values in {} rows)",
-                r.first, r.count, r.rows
+                "{} ({} non-finite value{} in {} row{})",
+                r.first,
+                r.count,
+                if r.count == 1 { "" } else { "s" },
+                r.rows,
+                if r.rows == 1 { "" } else { "s" }
             ),
         });
     }

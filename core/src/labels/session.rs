@@ -1,14 +1,18 @@
 //! Labelling by hand: a researcher becomes one more annotator group.
 //!
 //! A [`LabelSession`] walks a queue of pairs (normally the diagnostics' suggested queries,
-//! most informative first), records each vote into a preference set as the session's
-//! group and round, and writes the whole set to its file atomically after every vote, so
-//! a terminal that dies loses nothing and a reader never sees half a file. Votes can be
-//! undone (also saved at once) and pairs skipped.
+//! most informative first) and records each vote into a preference set as the session's
+//! group and round. Every vote (and undo) is appended to the set's journal and flushed to
+//! disk before it counts ([`crate::io::journal`]), so a terminal that dies loses nothing, a
+//! reader of the set sees every vote given, and a vote costs a short append instead of
+//! rewriting the whole set. [`LabelSession::finish`] folds the journal into the set file
+//! (atomically); a session that could not finish is folded in when the next one opens.
+//! Votes can be undone and pairs skipped.
 
 use std::path::{Path, PathBuf};
 
 use crate::data::prefs::{Group, GroupKind, PrefError, PreferenceSet, Vote};
+use crate::io::journal::{self, Journal, Op};
 use crate::io::ReadError;
 
 /// Why a labelling step failed. The set in memory is unchanged when saving fails.
@@ -43,7 +47,7 @@ pub enum Answer {
 }
 
 /// One hand-labelling session over a preference-set file.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct LabelSession {
     path: PathBuf,
     set: PreferenceSet,
@@ -52,14 +56,19 @@ pub struct LabelSession {
     queue: Vec<u32>,
     /// Answers for `queue[..answers.len()]`.
     answers: Vec<Answer>,
+    /// Opened at the first vote (a session that only looks writes nothing).
+    journal: Option<Journal>,
+    notes: Vec<String>,
 }
 
 impl LabelSession {
     /// Starts labelling `set` (saved to `path`) as group `group_name` in `round`.
     ///
-    /// The group is created (kind `human`) when the set has none of that name. Pairs of
-    /// `queue` that this group already voted on in this round are dropped, so reopening a
-    /// session continues where the last one stopped.
+    /// `set` is the set as read from `path` ([`PreferenceSet::load`] applies a journal a
+    /// session left behind); such a journal is folded into the file first. The group is
+    /// created (kind `human`) when the set has none of that name. Pairs of `queue` that this
+    /// group already voted on in this round are dropped, so reopening a session continues
+    /// where the last one stopped.
     pub fn open(
         path: &Path,
         mut set: PreferenceSet,
@@ -67,6 +76,27 @@ impl LabelSession {
         round: u16,
         queue: Vec<u32>,
     ) -> Result<Self, LabelError> {
+        let mut notes = Vec::new();
+        if journal::path_of(path).exists() {
+            let left = journal::pending(path, &PreferenceSet::new(None, set.index_space))?;
+            if let Some(n) = left.torn {
+                notes.push(format!(
+                    "the last session was cut off while writing a vote: its unfinished line ({n} bytes) was dropped"
+                ));
+            }
+            if !path.exists() {
+                // The set file was never written (a new --save file): the votes are only in
+                // the journal.
+                journal::apply(&mut set, &left.entries, path)?;
+            }
+            let last = left.last.clone();
+            journal::compact(&mut set, path, last.as_ref().map(|(s, n)| (s.as_str(), *n)))?;
+            notes.push(format!(
+                "{} journal entries of the last session folded into {}",
+                left.entries.len(),
+                path.display()
+            ));
+        }
         if let Some(&pair) = queue.iter().find(|&&p| p as usize >= set.pairs.len()) {
             return Err(LabelError::NoPair {
                 pair,
@@ -94,7 +124,47 @@ impl LabelSession {
             round,
             queue,
             answers: Vec::new(),
+            journal: None,
+            notes,
         })
+    }
+
+    /// What opening found and did (a journal folded in, an interrupted line dropped).
+    pub fn notes(&self) -> &[String] {
+        &self.notes
+    }
+
+    /// Opens the journal at the first vote; a set file that does not exist yet is written
+    /// first (before the vote, which only the journal holds), so readers find the set.
+    fn ensure_journal(&mut self) -> Result<(), ReadError> {
+        if self.journal.is_none() {
+            if !self.path.exists() {
+                self.set.save(&self.path)?;
+            }
+            self.journal = Some(Journal::open(&self.path)?);
+        }
+        Ok(())
+    }
+
+    /// Appends `op` to the journal and flushes it.
+    fn log(&mut self, op: Op, pair: u32, vote: Vote) -> Result<(), ReadError> {
+        self.ensure_journal()?;
+        let name = self.set.groups[self.group as usize].name.clone();
+        let j = self.journal.as_mut().expect("opened above");
+        j.append(op, pair, &name, self.round, vote)
+    }
+
+    /// Folds the session's journal into the set file (atomically) and removes it. Call it
+    /// when labelling ends; if it is never called, the next session (or any reader) still
+    /// finds every vote.
+    pub fn finish(mut self) -> Result<PreferenceSet, LabelError> {
+        if let Some(j) = self.journal.take() {
+            j.compact(&mut self.set, &self.path)?;
+        } else if !self.path.exists() {
+            // A new file: the group (and any merged inputs) are written even without votes.
+            self.set.save(&self.path)?;
+        }
+        Ok(self.set)
     }
 
     /// The set with every vote so far.
@@ -131,14 +201,15 @@ impl LabelSession {
         )
     }
 
-    /// Records one vote on the current pair (`First` = the pair's first segment) and saves
-    /// the set. Returns the pair.
+    /// Records one vote on the current pair (`First` = the pair's first segment), in memory
+    /// and in the journal on disk. Returns the pair.
     pub fn vote(&mut self, vote: Vote) -> Result<u32, LabelError> {
         let pair = self.current().ok_or(LabelError::Finished)?;
+        self.ensure_journal()?;
         // The pair's own segment order, so the vote is stored as given (never mirrored).
         let (a, b) = self.set.pair_segments(pair);
         self.set.add_vote(a, b, self.group, self.round, vote, 1)?;
-        if let Err(e) = self.set.save(&self.path) {
+        if let Err(e) = self.log(Op::Vote, pair, vote) {
             self.set
                 .remove_vote(pair, self.group, self.round, vote, 1)
                 .expect("the vote just added");
@@ -155,8 +226,9 @@ impl LabelSession {
         Ok(pair)
     }
 
-    /// Takes back the last answer: a vote is removed from the set and the set saved; a
-    /// skip is forgotten. Returns the pair shown again, or `None` when nothing was answered.
+    /// Takes back the last answer: a vote is removed from the set (an undo entry in the
+    /// journal); a skip is forgotten. Returns the pair shown again, or `None` when nothing
+    /// was answered.
     pub fn undo(&mut self) -> Result<Option<u32>, LabelError> {
         let Some(&last) = self.answers.last() else {
             return Ok(None);
@@ -164,7 +236,7 @@ impl LabelSession {
         let pair = self.queue[self.answers.len() - 1];
         if let Answer::Voted(v) = last {
             self.set.remove_vote(pair, self.group, self.round, v, 1)?;
-            if let Err(e) = self.set.save(&self.path) {
+            if let Err(e) = self.log(Op::Undo, pair, v) {
                 let (a, b) = self.set.pair_segments(pair);
                 self.set
                     .add_vote(a, b, self.group, self.round, v, 1)
