@@ -82,24 +82,35 @@ struct Case {
     says: &'static str,
 }
 
+impl Case {
+    fn new(
+        name: &'static str,
+        args: &'static [&'static str],
+        says: &'static str,
+        make: impl Fn(&Path) -> PathBuf + 'static,
+    ) -> Case {
+        Case {
+            name,
+            make: Box::new(make),
+            args,
+            says,
+        }
+    }
+}
+
 fn set_case(
     name: &'static str,
     edit: fn(&mut Value),
     args: &'static [&'static str],
     says: &'static str,
 ) -> Case {
-    Case {
-        name,
-        make: Box::new(move |dir| {
-            let p = dir.join(format!("{name}.json"));
-            let mut v = good_set();
-            edit(&mut v);
-            write_json(&p, &v);
-            p
-        }),
-        args,
-        says,
-    }
+    Case::new(name, args, says, move |dir| {
+        let p = dir.join(format!("{name}.json"));
+        let mut v = good_set();
+        edit(&mut v);
+        write_json(&p, &v);
+        p
+    })
 }
 
 fn data_case(
@@ -108,16 +119,11 @@ fn data_case(
     args: &'static [&'static str],
     says: &'static str,
 ) -> Case {
-    Case {
-        name,
-        make: Box::new(move |dir| {
-            let p = dir.join(format!("{name}.hdf5"));
-            dataset(&p, damage);
-            p
-        }),
-        args,
-        says,
-    }
+    Case::new(name, args, says, move |dir| {
+        let p = dir.join(format!("{name}.hdf5"));
+        dataset(&p, damage);
+        p
+    })
 }
 
 fn bytes_case(
@@ -127,18 +133,13 @@ fn bytes_case(
     args: &'static [&'static str],
     says: &'static str,
 ) -> Case {
-    Case {
-        name,
-        make: Box::new(move |dir| {
-            let d = dir.join(name);
-            std::fs::create_dir_all(&d).unwrap();
-            let p = d.join(file);
-            std::fs::write(&p, bytes).unwrap();
-            p
-        }),
-        args,
-        says,
-    }
+    Case::new(name, args, says, move |dir| {
+        let d = dir.join(name);
+        std::fs::create_dir_all(&d).unwrap();
+        let p = d.join(file);
+        std::fs::write(&p, bytes).unwrap();
+        p
+    })
 }
 
 /// A Uni-RLHF label set of 3 queries in a folder of its own, whose `damaged` file (`human_label`,
@@ -149,24 +150,19 @@ fn labels_case(
     bytes: &'static [u8],
     says: &'static str,
 ) -> Case {
-    Case {
-        name,
-        make: Box::new(move |dir| {
-            let d = dir.join(name);
-            std::fs::create_dir_all(&d).unwrap();
-            for (kind, good) in [
-                ("human_label", GOOD_LABELS),
-                ("indices_1", GOOD_INDICES_1),
-                ("indices_2", GOOD_INDICES_2),
-            ] {
-                let body = if kind == damaged { bytes } else { good };
-                std::fs::write(d.join(format!("{kind}{UNI_TAIL}")), body).unwrap();
-            }
-            d.join(format!("{damaged}{UNI_TAIL}"))
-        }),
-        args: INSPECT,
-        says,
-    }
+    Case::new(name, INSPECT, says, move |dir| {
+        let d = dir.join(name);
+        std::fs::create_dir_all(&d).unwrap();
+        for (kind, good) in [
+            ("human_label", GOOD_LABELS),
+            ("indices_1", GOOD_INDICES_1),
+            ("indices_2", GOOD_INDICES_2),
+        ] {
+            let body = if kind == damaged { bytes } else { good };
+            std::fs::write(d.join(format!("{kind}{UNI_TAIL}")), body).unwrap();
+        }
+        d.join(format!("{damaged}{UNI_TAIL}"))
+    })
 }
 
 /// Pickled lists: labels [1, 0, 1], starts [0, 10, 20] and [5, 15, 25].
