@@ -10,12 +10,6 @@ use uapa_core::run::pipeline::{train_rounds, Progress, TrainConfig};
 
 use crate::cli::{ExperimentArgs, ExperimentCmd, TrainArgs};
 
-fn read_toml<T: serde::de::DeserializeOwned>(p: &Path, what: &str) -> Result<T> {
-    let text =
-        std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
-    toml::from_str(&text).map_err(|e| anyhow!("{}: not a {what}: {e}", p.display()))
-}
-
 /// A progress bar fed by the pipeline's progress events.
 struct Bars {
     bar: ProgressBar,
@@ -195,7 +189,7 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
         );
     };
     uapa_core::policy::backend::Backend::from_env()?.device()?;
-    let cfg: ExperimentConfig = read_toml(config, "experiment config")?;
+    let cfg = ExperimentConfig::from_file(config)?;
     let bars = Bars::new();
     if a.backend == "slurm" {
         let (cells, todo) =

@@ -46,7 +46,8 @@ fn good_set() -> Value {
     serde_json::to_value(&s).unwrap()
 }
 
-/// 4 episodes of 10 rows, finite; `damage` edits it before writing.
+/// 4 episodes of 10 rows, finite; `damage` edits it before writing (next observations are
+/// written when it sets them).
 fn dataset(path: &Path, damage: impl FnOnce(&mut TrajectoryStore)) {
     let n = 40;
     let mut terminals = vec![false; n];
@@ -65,7 +66,13 @@ fn dataset(path: &Path, damage: impl FnOnce(&mut TrajectoryStore)) {
         ..Default::default()
     };
     damage(&mut store);
-    d4rl::write(path, &store, &Default::default()).unwrap();
+    let opts = d4rl::WriteOptions {
+        next_observations: store.next_observations.is_some(),
+        // As D4RL stores MuJoCo states (the reader takes infos/qpos + infos/qvel).
+        qpos_dim: store.states.as_ref().map(|_| 1),
+        ..Default::default()
+    };
+    d4rl::write(path, &store, &opts).unwrap();
 }
 
 fn write_json(path: &Path, v: &Value) {
@@ -170,6 +177,34 @@ const GOOD_LABELS: &[u8] = b"\x80\x04]\x94(K\x01K\x00K\x01e.";
 const GOOD_INDICES_1: &[u8] = b"\x80\x04]\x94(K\x00K\nK\x14e.";
 const GOOD_INDICES_2: &[u8] = b"\x80\x04]\x94(K\x05K\x0fK\x19e.";
 
+/// A config file with `text`.
+fn toml_case(
+    name: &'static str,
+    text: &'static str,
+    args: &'static [&'static str],
+    says: &'static str,
+) -> Case {
+    Case::new(name, args, says, move |dir| {
+        let p = dir.join(format!("{name}.toml"));
+        std::fs::write(&p, text).unwrap();
+        p
+    })
+}
+
+const TRAIN: &[&str] = &["train", "--config", "{}", "--out", "{}.run"];
+const EXPERIMENT: &[&str] = &["experiment", "--config", "{}", "--out", "{}.exp"];
+/// A good dataset is written beside every config by the test (`ok.hdf5`).
+const BC: &[&str] = &[
+    "bc",
+    "--config",
+    "{}",
+    "--dataset",
+    "{dir}/ok.hdf5",
+    "--env",
+    "hopper",
+    "--out",
+    "{}.bc",
+];
 const INSPECT: &[&str] = &["inspect", "{}"];
 const DIAGNOSE: &[&str] = &["diagnose", "{}"];
 const LABEL: &[&str] = &["label", "{}", "--out", "{}.labels.json", "--pairs", "4"];
@@ -274,6 +309,24 @@ fn cases() -> Vec<Case> {
             INSPECT,
             "segments[0].start",
         ),
+        set_case(
+            "prefset_duplicate_group_name",
+            |v| v["groups"][1]["name"] = v["groups"][0]["name"].clone(),
+            DIAGNOSE,
+            "groups[1].name",
+        ),
+        set_case(
+            "prefset_unknown_index_space",
+            |v| v["index_space"] = json!("weird"),
+            INSPECT,
+            "index_space",
+        ),
+        set_case(
+            "prefset_votes_not_a_list",
+            |v| v["votes"] = json!({"pair": 0}),
+            INSPECT,
+            "votes",
+        ),
         // --- datasets (D4RL layout) ---
         data_case(
             "d4rl_nan_observation",
@@ -292,6 +345,26 @@ fn cases() -> Vec<Case> {
             |s| s.actions.data[2 * 33] = f32::NEG_INFINITY,
             LABEL,
             "-inf at row 33, column 0",
+        ),
+        data_case(
+            "d4rl_nan_next_observation",
+            |s| {
+                let mut next = s.observations.clone();
+                next.data[3 * 7 + 2] = f32::NAN;
+                s.next_observations = Some(next);
+            },
+            LABEL,
+            "`next_observations`: NaN at row 7, column 2",
+        ),
+        data_case(
+            "d4rl_infinite_state",
+            |s| {
+                let mut st = Matrix::new(40, 2, vec![0.5f64; 80]).unwrap();
+                st.data[2 * 5 + 1] = f64::INFINITY;
+                s.states = Some(st);
+            },
+            LABEL,
+            "`states`: inf at row 5, column 1",
         ),
         // --- label files (Uni-RLHF names; the other two files of the set are valid) ---
         labels_case(
@@ -330,6 +403,46 @@ fn cases() -> Vec<Case> {
             b"\x80\x04\x8c\x05hello\x94.",
             "human_label_",
         ),
+        // --- configs (TOML) ---
+        toml_case(
+            "config_unknown_field",
+            "[data]\nenv = \"hopper\"\nfoo = 1\n",
+            TRAIN,
+            "unknown field `foo`",
+        ),
+        toml_case("config_wrong_type", "rounds = \"two\"\n", TRAIN, "`rounds`"),
+        toml_case("config_not_toml", "rounds = [\n", TRAIN, "not TOML"),
+        toml_case(
+            "config_unknown_env",
+            "[data]\nenv = \"marsrover\"\n",
+            TRAIN,
+            "`data.env`: unknown environment `marsrover`",
+        ),
+        toml_case(
+            "config_nan_learning_rate",
+            "[data]\nenv = \"hopper\"\n[align]\nlr = nan\n",
+            TRAIN,
+            "`align.lr` = NaN",
+        ),
+        toml_case(
+            "config_negative_steps",
+            "[data]\nenv = \"hopper\"\n[bc]\nsteps = -5\n",
+            TRAIN,
+            "integer `-5`",
+        ),
+        toml_case("config_infinite_bc_lr", "lr = inf\n", BC, "`lr` = inf"),
+        toml_case(
+            "experiment_unknown_method",
+            "methods = [\"diff-uapa\", \"nope\"]\n[data]\nenv = \"hopper\"\n",
+            EXPERIMENT,
+            "unknown method `nope`",
+        ),
+        toml_case(
+            "experiment_nan_in_base",
+            "seeds = [1]\n[data]\nenv = \"hopper\"\n[align]\nalpha = -inf\n",
+            EXPERIMENT,
+            "`align.alpha` = -inf",
+        ),
         // --- anything ---
         bytes_case("empty_file", "empty.json", b"", INSPECT, "empty"),
         bytes_case("not_json", "x.json", b"{ \"format\": ", INSPECT, "x.json"),
@@ -346,12 +459,18 @@ fn cases() -> Vec<Case> {
 #[test]
 fn every_damaged_input_fails_with_a_message_naming_it() {
     let dir = tempfile::tempdir().unwrap();
+    dataset(&dir.path().join("ok.hdf5"), |_| {});
     let mut failures = Vec::new();
     let all = cases();
     for c in &all {
         let p = (c.make)(dir.path());
         let ps = p.to_str().unwrap();
-        let args: Vec<String> = c.args.iter().map(|a| a.replace("{}", ps)).collect();
+        let dir_s = dir.path().to_str().unwrap();
+        let args: Vec<String> = c
+            .args
+            .iter()
+            .map(|a| a.replace("{dir}", dir_s).replace("{}", ps))
+            .collect();
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         let o = run(&args);
         let (err, code) = (text(&o.stderr), o.status.code());

@@ -92,8 +92,8 @@ impl PreferenceSet {
     }
 }
 
-/// Checks the structure of a set read from `path`: every segment has steps and appears
-/// once, pairs name two different segments, votes name pairs and groups, one tally per
+/// Checks the structure of a set read from `path`: group names are unique, every segment
+/// has steps and appears once, pairs name two different segments, votes name pairs and groups, one tally per
 /// pair, group and round, and no pair holds more than [`MAX_PAIR_VOTES`] votes (so the
 /// per-pair sums downstream cannot overflow). The error names the first offending entry.
 fn validate(set: &PreferenceSet, path: &Path) -> ReadResult<()> {
@@ -115,6 +115,18 @@ fn validate(set: &PreferenceSet, path: &Path) -> ReadResult<()> {
             return Err(bad(
                 format!("segments[{i}]"),
                 format!("the same segment as segments[{j}] ({}+{})", s.start, s.len),
+            ));
+        }
+    }
+    let mut names = std::collections::HashMap::new();
+    for (i, g) in set.groups.iter().enumerate() {
+        if let Some(j) = names.insert(g.name.as_str(), i) {
+            return Err(bad(
+                format!("groups[{i}].name"),
+                format!(
+                    "`{}` is also the name of groups[{j}]; group names are unique",
+                    g.name
+                ),
             ));
         }
     }

@@ -63,7 +63,37 @@ pub fn from_toml<T: Defaulted>(text: &str) -> Result<T, String> {
     merged(user)
 }
 
+/// Refuses NaN and infinite numbers anywhere in a config (TOML allows `nan` and `inf`): a
+/// learning rate of NaN would otherwise surface only later, as a diverged loss. The error
+/// names the dotted key of the first.
+pub fn check_finite(v: &toml::Value) -> Result<(), String> {
+    fn walk(v: &toml::Value, key: &str) -> Result<(), String> {
+        match v {
+            toml::Value::Float(f) if !f.is_finite() => Err(format!(
+                "`{key}` = {f}: every number in a config must be finite"
+            )),
+            toml::Value::Table(t) => t.iter().try_for_each(|(k, x)| {
+                walk(
+                    x,
+                    &if key.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{key}.{k}")
+                    },
+                )
+            }),
+            toml::Value::Array(a) => a
+                .iter()
+                .enumerate()
+                .try_for_each(|(i, x)| walk(x, &format!("{key}[{i}]"))),
+            _ => Ok(()),
+        }
+    }
+    walk(v, "")
+}
+
 fn merged<T: Defaulted>(user: toml::Value) -> Result<T, String> {
+    check_finite(&user)?;
     let mut base = toml::Value::try_from(T::defaults()).map_err(|e| e.to_string())?;
     overlay(&mut base, user, "")?;
     base.try_into().map_err(|e: toml::de::Error| e.to_string())

@@ -235,6 +235,23 @@ pub fn run_experiment_jobs(
     collect(dir, force)
 }
 
+impl ExperimentConfig {
+    /// Reads an experiment config file: TOML, finite numbers, known fields, environment and
+    /// methods; every error names the file.
+    pub fn from_file(path: &Path) -> Result<Self, PipelineError> {
+        let text = std::fs::read_to_string(path).map_err(|e| crate::io::ReadError::io(path, e))?;
+        let bad = |e: String| PipelineError::Config(format!("{}: {e}", path.display()));
+        let v: toml::Value = toml::from_str(&text).map_err(|e| bad(format!("not TOML: {e}")))?;
+        crate::run::config::check_finite(&v).map_err(bad)?;
+        let cfg: ExperimentConfig = v
+            .try_into()
+            .map_err(|e| bad(format!("not an experiment config: {e}")))?;
+        cfg.base.check().map_err(bad)?;
+        cfg.cells().map_err(|e| bad(e.to_string()))?;
+        Ok(cfg)
+    }
+}
+
 /// Creates `dir` and writes the resolved config as `dir/experiment.toml`, atomically.
 fn write_config(cfg: &ExperimentConfig, dir: &Path) -> Result<(), PipelineError> {
     std::fs::create_dir_all(dir).map_err(|e| crate::io::ReadError::io(dir, e))?;

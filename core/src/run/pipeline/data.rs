@@ -4,22 +4,11 @@
 use std::path::{Path, PathBuf};
 
 use super::events::{PipelineError, Progress};
-use super::settings::{GenerateSettings, TrainConfig};
+use super::settings::{env_of, GenerateSettings, TrainConfig};
 use crate::data::store::TrajectoryStore;
 use crate::envs::datasets::{generate, Budget, DatasetKind, GenerateSpec, PolicySet};
 use crate::envs::EnvKind;
 use crate::io::inspect::{self, Loaded};
-
-/// The environment of a config.
-pub fn env_of(cfg: &TrainConfig) -> Result<EnvKind, PipelineError> {
-    EnvKind::parse(&cfg.data.env).ok_or_else(|| {
-        PipelineError::Config(format!(
-            "unknown environment `{}`: use {}",
-            cfg.data.env,
-            EnvKind::NAMES
-        ))
-    })
-}
 
 /// The dataset: the given file, or generated into `work` (reused when it exists).
 pub fn dataset(

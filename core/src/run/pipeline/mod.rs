@@ -42,7 +42,7 @@ mod settings;
 
 use std::path::Path;
 
-pub use data::{dataset, env_of};
+pub use data::dataset;
 pub use eval::TrainResult;
 pub use events::{PipelineError, Progress};
 pub use labels::preferences;
@@ -50,7 +50,7 @@ use labels::preferences_of;
 use reference::reference_key;
 pub use reference::{reference, reference_rollouts};
 pub use rounds::train_rounds;
-pub use settings::{DataSpec, EvalSettings, GenerateSettings, LabelSettings, TrainConfig};
+pub use settings::{env_of, DataSpec, EvalSettings, GenerateSettings, LabelSettings, TrainConfig};
 
 use crate::io::sha256_file;
 

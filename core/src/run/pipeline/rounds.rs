@@ -6,13 +6,13 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use super::data::{dataset, env_of};
+use super::data::dataset;
 use super::eval::{self, TrainResult};
 use super::events::{unreadable_checkpoint, PipelineError, Progress};
 use super::labels::{preferences, preferences_of, store_rows};
 use super::prior;
 use super::reference::{reference, reference_key, reference_rollouts};
-use super::settings::TrainConfig;
+use super::settings::{env_of, TrainConfig};
 use crate::align::protocol::{run_protocol_from, Event, Resume, RoundResult};
 use crate::align::train::Reference;
 use crate::data::prefs::PreferenceSet;

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::events::PipelineError;
 use crate::align::method::AlignConfig;
+use crate::envs::EnvKind;
 use crate::policy::config::BcConfig;
 
 /// Where the data comes from.
@@ -157,9 +158,20 @@ impl TrainConfig {
         for k in ["methods", "seeds", "noise", "slurm"] {
             table.remove(k);
         }
-        toml::Value::Table(table)
+        let table = toml::Value::Table(table);
+        crate::run::config::check_finite(&table).map_err(bad)?;
+        let cfg: TrainConfig = table
             .try_into()
-            .map_err(|e| bad(format!("not a train config: {e}")))
+            .map_err(|e| bad(format!("not a train config: {e}")))?;
+        cfg.check().map_err(bad)?;
+        Ok(cfg)
+    }
+
+    /// Checks what deserialising cannot: the environment is one uapa knows.
+    pub fn check(&self) -> Result<(), String> {
+        env_of(self)
+            .map(|_| ())
+            .map_err(|e| format!("`data.env`: {e}"))
     }
 }
 
@@ -169,4 +181,15 @@ fn default_rounds() -> usize {
 
 fn default_components() -> usize {
     5
+}
+
+/// The environment of a config.
+pub fn env_of(cfg: &TrainConfig) -> Result<EnvKind, PipelineError> {
+    EnvKind::parse(&cfg.data.env).ok_or_else(|| {
+        PipelineError::Config(format!(
+            "unknown environment `{}`: use {}",
+            cfg.data.env,
+            EnvKind::NAMES
+        ))
+    })
 }
