@@ -27,7 +27,7 @@ pub struct DawidSkene {
     pub log_likelihood: f64,
     /// Class priors (first, second, tie).
     pub prior: [f64; 3],
-    /// Per group: confusion[true][observed].
+    /// Per group: `confusion[true][observed]`.
     pub confusion: Vec<[[f64; 3]; 3]>,
     /// Per group: Σ_k prior_k · confusion_kk.
     pub reliability: Vec<f64>,

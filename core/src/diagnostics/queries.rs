@@ -2,7 +2,7 @@
 //!
 //! Candidates are the set's pairs. Each pair's θ = P(a ≻ b) has a Beta posterior; the next
 //! vote is worth its expected information gain about θ (closed form, see
-//! [`BetaPosterior::expected_information_gain`]), with the posterior variance as tie-break.
+//! [`BetaPosterior::expected_information_gain`](super::beta::BetaPosterior::expected_information_gain)), with the posterior variance as tie-break.
 //! Pairs never shown (not in the set) have only the prior and would all rank equal, so
 //! they are not proposed here.
 

@@ -218,7 +218,7 @@ fn walk_metadata(
     Ok(())
 }
 
-/// How [`write`] lays out a file. The defaults match files published by D4RL (float32 data,
+/// How [`write()`] lays out a file. The defaults match files published by D4RL (float32 data,
 /// bool flags, `(N,)` columns, no compression); the other settings produce the variants that
 /// older D4RL versions and third-party tools write, which the reader must also accept.
 #[derive(Debug, Clone, Default)]
@@ -240,7 +240,7 @@ pub struct WriteOptions {
     pub qpos_dim: Option<usize>,
 }
 
-/// Element type used for flag columns by [`write`].
+/// Element type used for flag columns by [`write()`].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub enum FlagType {
     /// HDF5 enum of FALSE/TRUE, as h5py writes numpy bools.

@@ -446,7 +446,7 @@ impl Accumulator {
     }
 }
 
-/// How [`write`] lays out a file.
+/// How [`write()`] lays out a file.
 #[derive(Debug, Clone, Default)]
 pub struct WriteOptions {
     /// Write `obs/` and `next_obs/` (one key per entry of `store.obs_keys`).

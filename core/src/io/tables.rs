@@ -7,7 +7,7 @@ use polars::prelude::*;
 
 use super::error::{ReadError, ReadResult};
 
-/// Table file formats [`write`] can produce.
+/// Table file formats [`write()`] can produce.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TableFormat {
     /// Apache Parquet (zstd).

@@ -10,7 +10,7 @@
 //! | settings, progress events, errors | `settings`, `events` |
 //! | 1. data (given, generated, scripted demos) | `data` ([`dataset`]) |
 //! | 2. preference labels | `labels` ([`preferences`]) |
-//! | 3. the BC reference and its rollouts | `reference` ([`reference`], [`reference_rollouts`]) |
+//! | 3. the BC reference and its rollouts | `reference` ([`reference()`], [`reference_rollouts`]) |
 //! | 4. the Beta prior's checkpoints | `prior` |
 //! | 5. the alignment rounds as a run directory | `rounds` ([`train_rounds`]) |
 //! | 6. evaluation and `results.json` | `eval` ([`TrainResult`]) |

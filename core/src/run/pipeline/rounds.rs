@@ -20,7 +20,7 @@ use crate::io::{sha256_file, write_atomic};
 use crate::policy::segments::SegmentWindows;
 use crate::run::dir::{Metric, RunDir, Status};
 
-/// [`train`], stopping after `stop_after` more rounds when given (for time-sliced jobs);
+/// [`train`](super::train), stopping after `stop_after` more rounds when given (for time-sliced jobs);
 /// `None` is returned when rounds remain.
 pub fn train_rounds(
     cfg: &TrainConfig,
