@@ -8,20 +8,16 @@
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
 
-use uapa_core::data::prefs::{Group, GroupKind, IndexSpace, PreferenceSet, Segment, Vote};
+use uapa_core::data::prefs::{GroupKind, IndexSpace, PreferenceSet, Segment, Vote};
 use uapa_core::data::store::{Matrix, TrajectoryStore};
 use uapa_core::io::d4rl;
+
+mod common;
 
 /// Version `k` (0 or 1) of a preference set: 2000 pairs, all votes `k + 1`.
 fn set(k: u32) -> PreferenceSet {
     let mut s = PreferenceSet::new(None, IndexSpace::Raw);
-    s.add_group(Group {
-        name: "g".into(),
-        kind: GroupKind::Human,
-        sources: vec![],
-        note: String::new(),
-    })
-    .unwrap();
+    s.add_group(common::group("g", GroupKind::Human)).unwrap();
     for i in 0..2000u64 {
         let seg = |x| Segment { start: x, len: 5 };
         s.add_vote(seg(i * 10), seg(i * 10 + 5), 0, 0, Vote::First, k + 1)

@@ -4,20 +4,17 @@
 
 use std::path::Path;
 
-use uapa_core::data::prefs::{Group, GroupKind, IndexSpace, PreferenceSet, Segment, Vote};
+use uapa_core::data::prefs::{GroupKind, IndexSpace, PreferenceSet, Segment, Vote};
 use uapa_core::io::journal::{self, APPLIED_KEY};
 use uapa_core::labels::session::LabelSession;
+
+mod common;
 
 /// 50 pairs with one vote each by group "crowd".
 fn base() -> PreferenceSet {
     let mut s = PreferenceSet::new(Some("hopper".into()), IndexSpace::Raw);
-    s.add_group(Group {
-        name: "crowd".into(),
-        kind: GroupKind::Human,
-        sources: vec![],
-        note: String::new(),
-    })
-    .unwrap();
+    s.add_group(common::group("crowd", GroupKind::Human))
+        .unwrap();
     let seg = |i: u64| Segment {
         start: i * 10,
         len: 10,

@@ -4,20 +4,16 @@
 use std::path::Path;
 
 use uapa_core::data::prefs::{
-    Group, GroupKind, IndexSpace, PrefError, PreferenceSet, Segment, Vote, MAX_PAIR_VOTES,
+    GroupKind, IndexSpace, PrefError, PreferenceSet, Segment, Vote, MAX_PAIR_VOTES,
 };
 use uapa_core::diagnostics::{self, options::Options};
 use uapa_core::io::labels::{self, SELF_PAIRS_KEY};
 
+mod common;
+
 fn set_with_group() -> PreferenceSet {
     let mut s = PreferenceSet::new(None, IndexSpace::Raw);
-    s.add_group(Group {
-        name: "g".into(),
-        kind: GroupKind::Human,
-        sources: vec![],
-        note: String::new(),
-    })
-    .unwrap();
+    s.add_group(common::group("g", GroupKind::Human)).unwrap();
     s
 }
 
@@ -65,13 +61,7 @@ fn diagnostics_of_the_largest_counts_a_pair_may_hold_do_not_overflow() {
     // `uapa diagnose` panicked on a file with larger counts (u32 per-pair sums); such files
     // are now refused when read (tests/tests/bad_input.rs), and this is the most a set may hold.
     let mut s = set_with_group();
-    s.add_group(Group {
-        name: "h".into(),
-        kind: GroupKind::Human,
-        sources: vec![],
-        note: String::new(),
-    })
-    .unwrap();
+    s.add_group(common::group("h", GroupKind::Human)).unwrap();
     let half = (MAX_PAIR_VOTES / 2) as u32;
     s.add_vote(seg(0, 5), seg(10, 5), 0, 0, Vote::First, half)
         .unwrap();

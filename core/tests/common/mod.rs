@@ -4,7 +4,18 @@
 
 use std::path::PathBuf;
 
+use uapa_core::data::prefs::{Group, GroupKind};
 use uapa_core::data::store::{Matrix, TrajectoryStore};
+
+/// A group of `kind` named `name`, with no source files.
+pub fn group(name: &str, kind: GroupKind) -> Group {
+    Group {
+        name: name.into(),
+        kind,
+        sources: vec![],
+        note: String::new(),
+    }
+}
 
 /// The shared fixtures folder: `$UAPA_FIXTURES`, else `../shared/fixtures` beside the repo.
 /// Returns `None` (after printing why) when it is absent, so the caller can skip.
