@@ -20,7 +20,7 @@ help:
 	@echo "make test-slurm - only the experiment-on-a-real-Slurm test"
 	@echo "make setup-manip - the robosuite / Franka Kitchen worker virtualenv (.deps/venv-manip)"
 	@echo "make lint   - cargo fmt --check and clippy -D warnings"
-	@echo "make fuzz   - run the pickle-reader fuzz target (FUZZ_SECONDS=60)"
+	@echo "make fuzz   - run every fuzz target for a short smoke time each (FUZZ_SECONDS=60)"
 	@echo "make bench  - criterion benchmarks, summarised in reports/bench.md"
 	@echo "make bench-compare - uapa vs PyTorch/h5py/pandas/gymnasium, ratios in reports/bench-compare.md"
 	@echo "make notebooks - execute every notebook headless (installs Jupyter and evcxr)"

@@ -193,6 +193,29 @@ fn robomimic_dataset_round_trip_with_masks_and_numeric_demo_order() {
         },
     )
     .unwrap();
+    // robomimic's own files store these counts as int64, and its SequenceDataset's index
+    // arithmetic wraps on uint64 (`negative dimensions are not allowed`).
+    {
+        use hdf5::types::{IntSize, TypeDescriptor};
+        let f = hdf5::File::open(&p).unwrap();
+        let dtype = |loc: &hdf5::Location, name: &str| {
+            loc.attr(name)
+                .unwrap()
+                .dtype()
+                .unwrap()
+                .to_descriptor()
+                .unwrap()
+        };
+        let data = f.group("data").unwrap();
+        assert_eq!(dtype(&data, "total"), TypeDescriptor::Integer(IntSize::U8));
+        for i in [0, 11] {
+            let g = data.group(&format!("demo_{i}")).unwrap();
+            assert_eq!(
+                dtype(&g, "num_samples"),
+                TypeDescriptor::Integer(IntSize::U8)
+            );
+        }
+    }
 
     let got = robomimic::read(&p, &Default::default()).unwrap();
     assert_eq!(got.variant, Variant::Dataset);

@@ -10,7 +10,7 @@
 //!
 //! The file is a robomimic *dataset*: `data/demo_N` with `obs/` and `next_obs/` per key,
 //! `actions`, `rewards` (robosuite's shaped reward), `dones`, `states` (MjSimState), masks
-//! `train` / `valid` (90 % / 10 %), and `data@env_args` as the worker built the task.
+//! `train` / `valid` (90 % / 10 %, [`valid_split`]), and `data@env_args` as the worker built the task.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -169,8 +169,16 @@ fn concat(parts: Vec<TrajectoryStore>) -> TrajectoryStore {
     out
 }
 
-/// Writes demonstrations as a robomimic dataset with `train` / `valid` masks (every tenth
-/// demonstration is `valid`).
+/// Which of `n` demonstrations go to the `valid` split: every tenth counted back from the
+/// last (the last, the 11th from last, …), so any set of 2 or more has at least one
+/// demonstration in each split and about 10 % in `valid` (robomimic's datasets hold a 10 %
+/// validation split). A single demonstration is all `train`.
+pub fn valid_split(n: usize) -> Vec<bool> {
+    (0..n).map(|i| n >= 2 && (n - 1 - i) % 10 == 0).collect()
+}
+
+/// Writes demonstrations as a robomimic dataset with `train` / `valid` masks
+/// ([`valid_split`]).
 pub fn write(path: &Path, demos: &Demos) -> ReadResult<()> {
     let names: Vec<String> = demos
         .store
@@ -180,7 +188,8 @@ pub fn write(path: &Path, demos: &Demos) -> ReadResult<()> {
         .map(|(i, e)| e.name.clone().unwrap_or_else(|| format!("demo_{i}")))
         .collect();
     let mut masks = BTreeMap::new();
-    let (valid, train): (Vec<_>, Vec<_>) = names.iter().enumerate().partition(|(i, _)| i % 10 == 9);
+    let split = valid_split(names.len());
+    let (valid, train): (Vec<_>, Vec<_>) = names.iter().enumerate().partition(|(i, _)| split[*i]);
     masks.insert(
         "train".to_string(),
         train.into_iter().map(|x| x.1.clone()).collect(),
@@ -198,4 +207,22 @@ pub fn write(path: &Path, demos: &Demos) -> ReadResult<()> {
             env_args: Some(demos.env_args.clone()),
         },
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::valid_split;
+
+    #[test]
+    fn the_valid_split_is_a_tenth_and_never_empty_from_two_demos() {
+        assert_eq!(valid_split(1), [false]);
+        assert_eq!(valid_split(2), [false, true]);
+        for n in 2..60 {
+            let s = valid_split(n);
+            let v = s.iter().filter(|&&b| b).count();
+            assert!(v >= 1 && v < n, "{n} demos: {v} valid");
+            assert_eq!(v, n.div_ceil(10), "{n} demos");
+            assert!(s[n - 1], "the last demo is valid");
+        }
+    }
 }

@@ -6,6 +6,7 @@
 //! |---|---|
 //! | [`sim`] | the MuJoCo link (mujoco-rs) |
 //! | [`locomotion`], [`worker`] | HalfCheetah / Hopper in-process; robosuite and Franka Kitchen in worker processes |
+//! | [`reply`] | the worker protocol's replies, parsed and checked (pure, fuzzed) |
 //! | [`rollout`] | episodes collected into a trajectory store |
 //! | [`ars`], [`scripted`] | behaviour policies: ARS checkpoints, scripted manipulation experts |
 //! | [`datasets`] | generated D4RL-kind datasets (random … medium-expert) |
@@ -17,6 +18,7 @@ pub mod ars;
 pub mod datasets;
 pub mod demos;
 pub mod locomotion;
+pub mod reply;
 pub mod rollout;
 pub mod scripted;
 pub mod sim;

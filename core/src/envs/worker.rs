@@ -21,6 +21,8 @@ use std::time::Duration;
 
 use serde_json::{json, Value};
 
+use super::reply;
+pub use super::reply::WorkerSpec;
 use super::{Env, EnvError, EnvKind, Step};
 
 /// Version of the line protocol spoken with the worker script.
@@ -70,26 +72,6 @@ pub fn default_python() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../.deps/venv-manip/bin/python")
 }
 
-/// What a worker reports about its task when it starts.
-#[derive(Debug, Clone, PartialEq)]
-pub struct WorkerSpec {
-    /// Observation keys and widths, in the order they are concatenated (robomimic's
-    /// low-dim keys for robosuite tasks, `observation` for Franka Kitchen).
-    pub obs_keys: Vec<(String, usize)>,
-    /// Action width.
-    pub act_dim: usize,
-    /// Sub-tasks of a success.
-    pub tasks: u32,
-    /// Width of the simulator state ([`Env::state`]).
-    pub state_dim: usize,
-    /// The environment's construction arguments, in robomimic's `env_args` form.
-    pub env_args: Value,
-    /// MuJoCo body names (world first) and parent bodies, for recordings.
-    pub bodies: Vec<String>,
-    /// Parent of each body.
-    pub parents: Vec<usize>,
-}
-
 /// One manipulation environment in a Python worker process.
 pub struct WorkerEnv {
     opts: WorkerOptions,
@@ -135,7 +117,7 @@ impl WorkerEnv {
         let mut out = Vec::with_capacity(n);
         for mut w in started {
             let rep = w.receive("make")?;
-            w.spec = parse_spec(&rep).map_err(|reason| w.failure("make", reason))?;
+            w.spec = reply::spec(&rep, PROTOCOL).map_err(|reason| w.failure("make", reason))?;
             out.push(w);
         }
         Ok(out)
@@ -192,15 +174,7 @@ impl WorkerEnv {
             child,
             replies: rx,
             stderr: tail,
-            spec: WorkerSpec {
-                obs_keys: Vec::new(),
-                act_dim: 0,
-                tasks: 1,
-                state_dim: 0,
-                env_args: Value::Null,
-                bodies: Vec::new(),
-                parents: Vec::new(),
-            },
+            spec: WorkerSpec::empty(),
             seed: None,
             state: Vec::new(),
             xpos: Vec::new(),
@@ -234,9 +208,10 @@ impl WorkerEnv {
         self.seed = Some(seed);
         self.send("reset", &json!({"op": "reset", "seed": seed}))?;
         let rep = self.receive("reset")?;
-        self.state = floats(&rep, "state").map_err(|r| self.failure("reset", r))?;
-        self.xpos = positions(&rep);
-        floats(&rep, "obs").map_err(|r| self.failure("reset", r))
+        let r = reply::reset(&rep, &self.spec).map_err(|r| self.failure("reset", r))?;
+        self.state = r.state;
+        self.xpos = r.xpos;
+        Ok(r.obs)
     }
 
     /// Kills the process (for tests of the error path, and on drop).
@@ -312,120 +287,25 @@ impl WorkerEnv {
             }
             Err(RecvTimeoutError::Disconnected) => return Err(self.death(op)),
         };
-        let v: Value = serde_json::from_str(&line)
-            .map_err(|e| self.failure(op, format!("reply is not JSON ({e}): {line:.200}")))?;
-        if v.get("ok") == Some(&Value::Bool(true)) {
-            Ok(v)
-        } else {
-            let msg = v
-                .get("error")
-                .and_then(Value::as_str)
-                .unwrap_or("reply without `ok`")
-                .to_string();
-            Err(self.failure(op, msg))
-        }
+        reply::parse_line(&line).map_err(|reason| self.failure(op, reason))
     }
 
     fn parse_step(&mut self, rep: &Value) -> Result<Step, EnvError> {
-        let obs = floats(rep, "obs").map_err(|r| self.failure("step", r))?;
-        self.state = floats(rep, "state").map_err(|r| self.failure("step", r))?;
-        self.xpos = positions(rep);
-        let reward = rep.get("reward").and_then(Value::as_f64);
-        let terminated = rep.get("terminated").and_then(Value::as_bool);
-        let done = rep.get("tasks_done").and_then(Value::as_u64);
-        match (reward, terminated, done) {
-            (Some(reward), Some(terminated), Some(done)) if obs.len() == self.obs_dim() => {
-                Ok(Step {
-                    obs,
-                    reward,
-                    terminated,
-                    tasks_done: Some(done as u32),
-                })
-            }
-            _ => Err(self.failure(
-                "step",
-                format!(
-                    "reply lacks reward/terminated/tasks_done or has {} observation values, expected {}",
-                    obs.len(),
-                    self.obs_dim()
-                ),
-            )),
-        }
-    }
-}
-
-fn floats(v: &Value, key: &str) -> Result<Vec<f64>, String> {
-    v.get(key)
-        .and_then(Value::as_array)
-        .and_then(|a| a.iter().map(Value::as_f64).collect::<Option<Vec<f64>>>())
-        .ok_or_else(|| format!("reply has no number array `{key}`"))
-}
-
-/// Body positions (`xpos`, flattened nbody × 3); empty when the reply has none.
-fn positions(v: &Value) -> Vec<[f64; 3]> {
-    floats(v, "xpos")
-        .unwrap_or_default()
-        .chunks_exact(3)
-        .map(|c| [c[0], c[1], c[2]])
-        .collect()
-}
-
-fn parse_spec(v: &Value) -> Result<WorkerSpec, String> {
-    let protocol = v.get("protocol").and_then(Value::as_u64);
-    if protocol != Some(PROTOCOL as u64) {
-        return Err(format!(
-            "worker speaks protocol {protocol:?}, this library {PROTOCOL}"
-        ));
-    }
-    let obs_keys = v
-        .get("obs_keys")
-        .and_then(Value::as_array)
-        .and_then(|a| {
-            a.iter()
-                .map(|kv| {
-                    Some((
-                        kv.get(0)?.as_str()?.to_string(),
-                        kv.get(1)?.as_u64()? as usize,
-                    ))
-                })
-                .collect::<Option<Vec<_>>>()
+        let r = reply::step(rep, &self.spec).map_err(|r| self.failure("step", r))?;
+        self.state = r.state;
+        self.xpos = r.xpos;
+        Ok(Step {
+            obs: r.obs,
+            reward: r.reward,
+            terminated: r.terminated,
+            tasks_done: Some(r.tasks_done),
         })
-        .ok_or("`make` reply has no `obs_keys` list of [name, width]")?;
-    let num = |k: &str| {
-        v.get(k)
-            .and_then(Value::as_u64)
-            .ok_or(format!("`make` reply has no integer `{k}`"))
-    };
-    Ok(WorkerSpec {
-        obs_keys,
-        act_dim: num("act_dim")? as usize,
-        tasks: num("tasks")? as u32,
-        state_dim: num("state_dim")? as usize,
-        env_args: v.get("env_args").cloned().unwrap_or(Value::Null),
-        bodies: v
-            .get("bodies")
-            .and_then(Value::as_array)
-            .map(|a| {
-                a.iter()
-                    .filter_map(|x| x.as_str().map(String::from))
-                    .collect()
-            })
-            .unwrap_or_default(),
-        parents: v
-            .get("parents")
-            .and_then(Value::as_array)
-            .map(|a| {
-                a.iter()
-                    .filter_map(|x| x.as_u64().map(|p| p as usize))
-                    .collect()
-            })
-            .unwrap_or_default(),
-    })
+    }
 }
 
 impl Env for WorkerEnv {
     fn obs_dim(&self) -> usize {
-        self.spec.obs_keys.iter().map(|k| k.1).sum()
+        self.spec.obs_dim()
     }
 
     fn act_dim(&self) -> usize {

@@ -101,7 +101,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> ReadResult<TrajectoryStore> {
         let g = root
             .group("metadata")
             .map_err(|e| ReadError::hdf5(path, "metadata", e))?;
-        walk_metadata(path, &g, "metadata", &mut metadata)?;
+        walk_metadata(path, &g, "metadata", &mut metadata, &mut 0)?;
     }
 
     let episodes = TrajectoryStore::episodes_from_flags(&terminals, &timeouts, Some(&rewards));
@@ -193,21 +193,36 @@ fn read_states(
     }))
 }
 
+/// Deepest `metadata/…` group read, and most links followed: HDF5 hard links can make a
+/// group its own descendant, so an unbounded walk of a crafted file would never end.
+const METADATA_DEPTH: usize = 8;
+const METADATA_LINKS: usize = 4096;
+
 fn walk_metadata(
     path: &Path,
     g: &Group,
     prefix: &str,
     out: &mut BTreeMap<String, String>,
+    links: &mut usize,
 ) -> ReadResult<()> {
+    if prefix.matches('/').count() >= METADATA_DEPTH {
+        return Ok(());
+    }
     let names = g
         .member_names()
         .map_err(|e| ReadError::hdf5(path, prefix, e))?;
     for name in names {
+        *links += 1;
+        if *links > METADATA_LINKS {
+            return Ok(());
+        }
         let key = format!("{prefix}/{name}");
         if let Ok(sub) = g.group(&name) {
-            walk_metadata(path, &sub, &key, out)?;
+            walk_metadata(path, &sub, &key, out, links)?;
         } else if let Ok(ds) = g.dataset(&name) {
-            let text = if ds.size() == 1 {
+            // The shape's product, checked: a crafted shape can overflow it.
+            let one = ds.shape().iter().try_fold(1usize, |a, &d| a.checked_mul(d)) == Some(1);
+            let text = if one {
                 h5::scalar_text(path, &key, &ds)?
             } else {
                 format!("<array {:?}>", ds.shape())

@@ -121,6 +121,66 @@ fn shape_str(s: &[usize]) -> String {
     }
 }
 
+/// Largest ratio of a dataset's decoded size to the bytes it occupies in the file. Deflate,
+/// HDF5's usual filter, cannot exceed ~1032:1, so a dataset declaring more is a
+/// decompression bomb (or its chunks are not stored at all, and reading would fill memory
+/// with fill values).
+const MAX_EXPANSION: u64 = 1100;
+
+/// Decoded sizes up to this many bytes pass whatever their storage (small fill-value
+/// datasets, all-zero flag columns of a million rows).
+const SMALL_BYTES: u64 = 16 << 20;
+
+/// The most bytes the datasets of the file at `path` may decode to in all, by the same
+/// rule as one dataset: [`MAX_EXPANSION`] times the file's size, at least [`SMALL_BYTES`].
+pub fn decode_budget(path: &Path) -> u64 {
+    let len = std::fs::metadata(path).map_or(0, |m| m.len());
+    len.saturating_mul(MAX_EXPANSION).max(SMALL_BYTES)
+}
+
+/// Element count of `c` after checking that reading it cannot exhaust memory: the shape's
+/// product must fit, and the decoded bytes (at `elem` bytes each, as they will be held in
+/// memory) must not exceed [`MAX_EXPANSION`] times the stored bytes (or [`SMALL_BYTES`]).
+fn checked_size(path: &Path, key: &str, c: &hdf5::Container, elem: usize) -> ReadResult<usize> {
+    let shape = c.shape();
+    let bomb = |detail: String| ReadError::Value {
+        path: path.to_path_buf(),
+        key: key.to_string(),
+        detail,
+        hint: "the file is corrupt or crafted; a real dataset's values are stored in the file"
+            .into(),
+    };
+    let n = shape
+        .iter()
+        .try_fold(1u64, |a, &d| a.checked_mul(d as u64))
+        .and_then(|n| usize::try_from(n).ok())
+        .ok_or_else(|| {
+            bomb(format!(
+                "shape {} has more elements than memory can hold",
+                shape_str(&shape)
+            ))
+        })?;
+    let bytes = (n as u64).saturating_mul(elem as u64);
+    let stored = c.storage_size();
+    if bytes > SMALL_BYTES && bytes / MAX_EXPANSION > stored {
+        return Err(bomb(format!(
+            "shape {} decodes to {bytes} bytes from {stored} stored (more than {MAX_EXPANSION}:1)",
+            shape_str(&shape)
+        )));
+    }
+    Ok(n)
+}
+
+/// Reads every value of `c` as `T` once [`checked_size`] allows it.
+fn read_checked<T: hdf5::H5Type>(
+    path: &Path,
+    key: &str,
+    c: &hdf5::Container,
+) -> ReadResult<Vec<T>> {
+    checked_size(path, key, c, std::mem::size_of::<T>())?;
+    c.read_raw::<T>().map_err(|e| ReadError::hdf5(path, key, e))
+}
+
 /// Reads a float dataset (f32 or f64) as `f64` values with its shape.
 pub fn read_floats(path: &Path, ds: &Dataset) -> ReadResult<(Vec<usize>, Vec<f64>)> {
     let v = match read_floats_native(path, ds)? {
@@ -137,10 +197,10 @@ enum Floats {
 }
 
 fn read_floats_native(path: &Path, ds: &Dataset) -> ReadResult<Floats> {
-    let err = |e| ReadError::hdf5(path, &key_of(ds), e);
+    let key = key_of(ds);
     match descriptor(path, ds)? {
-        TypeDescriptor::Float(FloatSize::U4) => Ok(Floats::F32(ds.read_raw::<f32>().map_err(err)?)),
-        TypeDescriptor::Float(FloatSize::U8) => Ok(Floats::F64(ds.read_raw::<f64>().map_err(err)?)),
+        TypeDescriptor::Float(FloatSize::U4) => Ok(Floats::F32(read_checked(path, &key, ds)?)),
+        TypeDescriptor::Float(FloatSize::U8) => Ok(Floats::F64(read_checked(path, &key, ds)?)),
         other => Err(ReadError::Dtype {
             path: path.to_path_buf(),
             key: key_of(ds),
@@ -156,7 +216,7 @@ fn read_f32(path: &Path, ds: &Dataset) -> ReadResult<Vec<f32>> {
     let err = |e| ReadError::hdf5(path, &key_of(ds), e);
     match descriptor(path, ds)? {
         TypeDescriptor::Float(FloatSize::U4) => {
-            let mut v = large_zeroed(ds.size());
+            let mut v = large_zeroed(checked_size(path, &key_of(ds), ds, 4)?);
             ds.read_into_raw(&mut v).map_err(err)?;
             Ok(v)
         }
@@ -304,18 +364,14 @@ pub fn read_flags(path: &Path, ds: &Dataset, rows: Option<usize>) -> ReadResult<
     let shape = ds.shape();
     column_rows(path, ds, &shape, rows)?;
     let d = descriptor(path, ds)?;
-    let err = |e| ReadError::hdf5(path, &key_of(ds), e);
+    let key = key_of(ds);
     let as_f64: Vec<f64> = match d {
-        TypeDescriptor::Boolean => return ds.read_raw::<bool>().map_err(err),
-        TypeDescriptor::Integer(_) => ds
-            .read_raw::<i64>()
-            .map_err(err)?
+        TypeDescriptor::Boolean => return read_checked::<bool>(path, &key, ds),
+        TypeDescriptor::Integer(_) => read_checked::<i64>(path, &key, ds)?
             .into_iter()
             .map(|x| x as f64)
             .collect(),
-        TypeDescriptor::Unsigned(_) => ds
-            .read_raw::<u64>()
-            .map_err(err)?
+        TypeDescriptor::Unsigned(_) => read_checked::<u64>(path, &key, ds)?
             .into_iter()
             .map(|x| x as f64)
             .collect(),
@@ -356,17 +412,37 @@ pub fn scalar_text(path: &Path, key: &str, c: &hdf5::Container) -> ReadResult<St
         .and_then(|t| t.to_descriptor())
         .map_err(|e| ReadError::hdf5(path, key, e))?;
     let err = |e| ReadError::hdf5(path, key, e);
-    if c.ndim() != 0 && c.size() != 1 {
+    // A null dataspace (no elements at all) has an empty shape like a scalar.
+    let n = checked_size(path, key, c, 1)?;
+    let shape = c.shape();
+    let null = !c.is_scalar() && shape.is_empty();
+    if n != 1 || null {
         return Err(ReadError::Shape {
             path: path.to_path_buf(),
             key: key.to_string(),
             expected: "a scalar".into(),
-            found: shape_str(&c.shape()),
+            found: if null {
+                "no value (a null dataspace)".into()
+            } else {
+                shape_str(&shape)
+            },
         });
     }
+    fn first<T>(path: &Path, key: &str, v: Vec<T>) -> ReadResult<T> {
+        v.into_iter().next().ok_or_else(|| ReadError::Shape {
+            path: path.to_path_buf(),
+            key: key.to_string(),
+            expected: "a scalar".into(),
+            found: "no value".into(),
+        })
+    }
     Ok(match d {
-        TypeDescriptor::VarLenUnicode => c.read_raw::<VarLenUnicode>().map_err(err)?[0].to_string(),
-        TypeDescriptor::VarLenAscii => c.read_raw::<VarLenAscii>().map_err(err)?[0].to_string(),
+        TypeDescriptor::VarLenUnicode => {
+            first(path, key, c.read_raw::<VarLenUnicode>().map_err(err)?)?.to_string()
+        }
+        TypeDescriptor::VarLenAscii => {
+            first(path, key, c.read_raw::<VarLenAscii>().map_err(err)?)?.to_string()
+        }
         TypeDescriptor::FixedAscii(_) | TypeDescriptor::FixedUnicode(_) => {
             let raw = c.read_raw::<u8>();
             match raw {
@@ -376,17 +452,27 @@ pub fn scalar_text(path: &Path, key: &str, c: &hdf5::Container) -> ReadResult<St
                 Err(_) => fixed_string(c).map_err(err)?,
             }
         }
-        TypeDescriptor::Integer(_) => c.read_raw::<i64>().map_err(err)?[0].to_string(),
-        TypeDescriptor::Unsigned(_) => c.read_raw::<u64>().map_err(err)?[0].to_string(),
-        TypeDescriptor::Float(_) => c.read_raw::<f64>().map_err(err)?[0].to_string(),
-        TypeDescriptor::Boolean => c.read_raw::<bool>().map_err(err)?[0].to_string(),
+        TypeDescriptor::Integer(_) => {
+            first(path, key, c.read_raw::<i64>().map_err(err)?)?.to_string()
+        }
+        TypeDescriptor::Unsigned(_) => {
+            first(path, key, c.read_raw::<u64>().map_err(err)?)?.to_string()
+        }
+        TypeDescriptor::Float(_) => {
+            first(path, key, c.read_raw::<f64>().map_err(err)?)?.to_string()
+        }
+        TypeDescriptor::Boolean => {
+            first(path, key, c.read_raw::<bool>().map_err(err)?)?.to_string()
+        }
         other => format!("<{}>", dtype_name(&other)),
     })
 }
 
 fn fixed_string(c: &hdf5::Container) -> hdf5::Result<String> {
     let v = c.read_raw::<FixedAscii<1024>>()?;
-    Ok(v[0].as_str().to_string())
+    Ok(v.first()
+        .map(|s| s.as_str().to_string())
+        .unwrap_or_default())
 }
 
 /// Reads attribute `name` of `loc` as text, `None` when absent.
@@ -420,6 +506,7 @@ pub fn attr_int(path: &Path, loc: &Location, name: &str) -> ReadResult<Option<i6
 pub fn read_strings(path: &Path, ds: &Dataset) -> ReadResult<Vec<String>> {
     let d = descriptor(path, ds)?;
     let err = |e| ReadError::hdf5(path, &key_of(ds), e);
+    checked_size(path, &key_of(ds), ds, 256)?;
     Ok(match d {
         TypeDescriptor::FixedAscii(_) | TypeDescriptor::FixedUnicode(_) => ds
             .read_raw::<FixedAscii<256>>()

@@ -138,11 +138,25 @@ pub fn read(path: &Path, opts: &ReadOptions) -> ReadResult<RobomimicData> {
     }
 
     let mut acc = Accumulator::default();
+    // Each dataset is bounded on its own (h5::checked_size); demos hard-linked to the same
+    // stored data could still add up without limit, so the total is bounded too.
+    let budget = h5::decode_budget(path);
     for (_, name) in &names {
         let g = data
             .group(name)
             .map_err(|e| ReadError::hdf5(path, &format!("data/{name}"), e))?;
         acc.add_demo(path, &g, name, opts)?;
+        if acc.bytes() > budget {
+            return Err(ReadError::Value {
+                path: path.to_path_buf(),
+                key: format!("data/{name}"),
+                detail: format!(
+                    "the demos up to here decode to {} bytes, more than {budget} for a file of this size",
+                    acc.bytes()
+                ),
+                hint: "the file is corrupt or crafted (demos sharing their data?)".into(),
+            });
+        }
     }
     let has_obs = acc.obs.is_some();
     let has_rewards = acc.rewards_seen;
@@ -281,6 +295,19 @@ fn append<T: Copy>(
 }
 
 impl Accumulator {
+    /// Bytes held so far.
+    fn bytes(&self) -> u64 {
+        fn m<T>(x: &Option<Matrix<T>>) -> u64 {
+            x.as_ref()
+                .map_or(0, |m| (m.data.len() * std::mem::size_of::<T>()) as u64)
+        }
+        m(&self.actions)
+            + m(&self.obs)
+            + m(&self.next_obs)
+            + m(&self.states)
+            + (self.rewards.len() * 5) as u64
+    }
+
     fn add_demo(
         &mut self,
         path: &Path,
@@ -476,9 +503,11 @@ fn write_to(path: &Path, s: &TrajectoryStore, o: &WriteOptions) -> ReadResult<()
     let err = |k: &str, e: hdf5::Error| ReadError::hdf5(path, k, e);
     let f = hdf5::File::create(path).map_err(|e| err("/", e))?;
     let data = f.create_group("data").map_err(|e| err("data", e))?;
-    data.new_attr::<u64>()
+    // Counts are int64, as robomimic writes them: its loader's index arithmetic wraps on
+    // uint64 attributes.
+    data.new_attr::<i64>()
         .create("total")
-        .and_then(|a| a.write_scalar(&(s.len() as u64)))
+        .and_then(|a| a.write_scalar(&(s.len() as i64)))
         .map_err(|e| err("data@total", e))?;
     if let Some(args) = &o.env_args {
         let t: VarLenUnicode = args.to_string().parse().expect("JSON has no NUL");
@@ -492,9 +521,9 @@ fn write_to(path: &Path, s: &TrajectoryStore, o: &WriteOptions) -> ReadResult<()
         let g = data.create_group(&name).map_err(|e| err(&name, e))?;
         let (a, b) = (ep.start, ep.start + ep.len);
         let k = |x: &str| format!("data/{name}/{x}");
-        g.new_attr::<u64>()
+        g.new_attr::<i64>()
             .create("num_samples")
-            .and_then(|at| at.write_scalar(&(ep.len as u64)))
+            .and_then(|at| at.write_scalar(&(ep.len as i64)))
             .map_err(|e| err(&k("@num_samples"), e))?;
         write2(&g, "actions", &s.actions.slice_rows(a, b)).map_err(|e| err(&k("actions"), e))?;
         if let Some(st) = &s.states {
