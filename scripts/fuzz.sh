@@ -3,7 +3,9 @@
 # corpus of scripts/fuzz_seeds.py (regenerated at every run, from small valid files of each
 # format and the shared fixtures' real label files) plus what earlier runs found
 # (fuzz/corpus/<target>, git-ignored). Prints one summary line per target: executions, time,
-# peak RSS, crashes; a crash leaves its input in fuzz/artifacts/<target>/ and fails the run.
+# peak RSS, artifacts. Each crash, time-out or out-of-memory leaves its input in
+# fuzz/artifacts/<target>/; scripts/fuzz_triage.py sorts them, and the run fails if one
+# fails in uapa's code (libhdf5's own bugs are listed, see fuzz/README.md).
 #
 #   scripts/fuzz.sh [SECONDS] [TARGET...]      (make fuzz FUZZ_SECONDS=…)
 #
@@ -26,8 +28,12 @@ command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked
 "$root/scripts/setup-gym-venv.sh"
 fx="${UAPA_FIXTURES:-$root/../shared/fixtures}"
 seeds="$root/fuzz/seeds"
-rm -rf "$seeds"
-"$root/.deps/venv-gym/bin/python" "$root/scripts/fuzz_seeds.py" "$seeds" "$fx"
+# FUZZ_KEEP_SEEDS=1: use fuzz/seeds as it is (for runs side by side, which would otherwise
+# rewrite it under each other).
+if [ -z "${FUZZ_KEEP_SEEDS:-}" ] || [ ! -d "$seeds" ]; then
+  rm -rf "$seeds"
+  "$root/.deps/venv-gym/bin/python" "$root/scripts/fuzz_seeds.py" "$seeds" "$fx"
+fi
 
 cd "$root/fuzz"
 # cargo-fuzz sets RUSTFLAGS, which replaces the rpath of .cargo/config.toml: say where
@@ -36,25 +42,43 @@ export LD_LIBRARY_PATH="$root/.deps/mujoco/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PA
 export RUSTC_BOOTSTRAP=1
 cargo fuzz build --dev
 status=0
+bin="$root/fuzz/target/x86_64-unknown-linux-gnu/debug"
 for t in "${targets[@]}"; do
   mkdir -p "corpus/$t" "artifacts/$t"
   log="$(mktemp)"
   set +e
+  # Fork mode: libFuzzer runs the target in child processes and goes on after a crash,
+  # timeout or out-of-memory (each leaves an artifact), so a known libhdf5 bug does not
+  # end the run; fuzz_triage.py then sorts the artifacts into libhdf5's and ours.
+  # libhdf5 allocates buffers of sizes read from the file; for an impossible size the
+  # system allocator returns NULL and libhdf5 reports "memory allocation failed", which
+  # allocator_may_return_null reproduces (ASan would abort instead). What memory is really
+  # used stays bounded by -rss_limit_mb (per child; /usr/bin/time reports the largest).
+  # libhdf5's own small leaks on error paths are suppressed (fuzz/lsan.supp).
+  ASAN_OPTIONS="allocator_may_return_null=1${ASAN_OPTIONS:+:$ASAN_OPTIONS}" \
+  LSAN_OPTIONS="suppressions=$root/fuzz/lsan.supp${LSAN_OPTIONS:+:$LSAN_OPTIONS}" \
+  /usr/bin/time -f 'maxrss_kb %M' -o "$log.rss" \
   cargo fuzz run --dev "$t" "corpus/$t" "$seeds/$t" -- \
-    -max_total_time="$secs" -max_len="$max_len" -rss_limit_mb="$rss_mb" -malloc_limit_mb="$rss_mb" \
-    -timeout=20 -print_final_stats=1 -artifact_prefix="artifacts/$t/" >"$log" 2>&1
+    -fork=1 -ignore_crashes=1 -ignore_timeouts=1 -ignore_ooms=1 \
+    -max_total_time="$secs" -max_len="$max_len" -rss_limit_mb="$rss_mb" -malloc_limit_mb=1048576 \
+    -timeout=20 -artifact_prefix="artifacts/$t/" >"$log" 2>&1
   rc=$?
   set -e
-  execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo 0)
-  rss=$(grep -o 'stat::peak_rss_mb: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo '?')
-  cov=$(grep -o 'cov: [0-9]*' "$log" | tail -1 | grep -o '[0-9]*' || echo '?')
-  crashes=$(find "artifacts/$t" -type f | wc -l)
+  last=$(grep -E '^#[0-9]+:' "$log" | tail -1)
+  execs=$(sed -E 's/^#([0-9]+):.*/\1/' <<<"$last")
+  cov=$(grep -oE 'cov: [0-9]+' <<<"$last" | grep -oE '[0-9]+' || echo '?')
+  rss=$(( $(grep -oE '[0-9]+' "$log.rss" | tail -1) / 1024 ))
+  n=$(find "artifacts/$t" -type f | wc -l)
   printf '%-13s %6ss  %10s execs  cov %6s  peak RSS %5s MB  exit %s  artifacts %s\n' \
-    "$t" "$secs" "$execs" "$cov" "$rss" "$rc" "$crashes"
+    "$t" "$secs" "${execs:-0}" "$cov" "$rss" "$rc" "$n"
   if [ "$rc" -ne 0 ]; then
     status=1
-    grep -E 'panicked|ERROR|SUMMARY|Test unit written' "$log" | head -8 || true
+    tail -5 "$log"
   fi
-  rm -f "$log"
+  if [ "$n" -gt 0 ]; then
+    ASAN_OPTIONS="allocator_may_return_null=1" LSAN_OPTIONS="suppressions=$root/fuzz/lsan.supp" \
+      python3 "$root/scripts/fuzz_triage.py" "$bin/$t" "artifacts/$t" | sed 's/^/    /' || status=1
+  fi
+  rm -f "$log" "$log.rss"
 done
 exit $status

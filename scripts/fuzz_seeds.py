@@ -141,10 +141,10 @@ def prefset_seeds(out: Path) -> None:
     put(out, "prefset", pset(1, 1, 1))
     put(out, "prefset", pset(6, 3, 4).replace(b'"raw"', b'"d4rl-qlearning"'))
     journal = b"".join(
-        json.dumps({"v": 1, "session": "s-1", "seq": i, "op": op, "pair": i % 3,
+        json.dumps({"v": 1, "session": "s-1", "seq": i, "op": op, "pair": pair,
                     "group": "me", "round": 1, "vote": v}).encode() + b"\n"
-        for i, (op, v) in enumerate([("vote", "first"), ("vote", "second"), ("undo", "second"),
-                                     ("vote", "tie")]))
+        for i, (op, pair, v) in enumerate([("vote", 0, "first"), ("vote", 1, "second"),
+                                           ("undo", 1, "second"), ("vote", 2, "tie")]))
     put(out, "prefset", pset() + SEP + journal)
     put(out, "prefset", pset() + SEP + journal[:-7])  # a torn last line
 
@@ -189,6 +189,17 @@ def labels_seeds(out: Path, fixtures: Path) -> None:
             put(out, "labels", bytes([2 | 4 * 9]) + SEP.join(pk(p) for p in parts))
 
 
+def pickle_seeds(out: Path, fixtures: Path) -> None:
+    for x in [np.arange(5, dtype=np.int64), np.zeros((3, 2), np.float32), [0, 1, -1],
+              {"a": (1, 2.5, None, True, "s", b"b")}, np.array([1, 2], dtype=">i4")]:
+        for proto in (2, 4, 5):
+            put(out, "pickle", pickle.dumps(x, protocol=proto))
+    for f in sorted(fixtures.rglob("*")):
+        if (f.is_file() and (f.suffix == ".pkl" or f.name == "label_human"
+                             or f.name.startswith("indices")) and f.stat().st_size < 65536):
+            put(out, "pickle", f.read_bytes())
+
+
 def worker_seeds(out: Path) -> None:
     make = {"ok": True, "protocol": 1, "pid": 7, "obs_keys": [["object", 3], ["robot0_eef_pos", 3]],
             "act_dim": 7, "tasks": 1, "state_dim": 5, "env_args": {"env_name": "Lift"},
@@ -217,6 +228,7 @@ def main() -> None:
     prefset_seeds(out)
     config_seeds(out, root)
     labels_seeds(out, fixtures)
+    pickle_seeds(out, fixtures)
     worker_seeds(out)
     for t in sorted(os.listdir(out)):
         print(f"{t}: {len(os.listdir(out / t))} seeds")

@@ -2,7 +2,8 @@
 //! terminals, time-outs; 98 MB) into a `TrajectoryStore`, episodes included: the workload
 //! `make bench-compare` sets against h5py. The file is written once to
 //! target/bench-data/d4rl-1m.hdf5; it stays in the page cache, so this times decoding and
-//! copying, not the disk.
+//! copying, not the disk. `_isolated` is the same through `inspect::load_unchecked`, which
+//! reads it first in a child process (`io::isolate`).
 
 use std::hint::black_box;
 use std::path::Path;
@@ -23,6 +24,14 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             let s = uapa_core::io::d4rl::read(&path, &Default::default()).expect("read");
             black_box(s.len())
+        })
+    });
+    // What commands pay: `inspect::load` reads an HDF5 file once in a child process first
+    // (io::isolate), then here; the difference to the above is the isolation's cost.
+    g.bench_function("d4rl_1m_transitions_isolated", |b| {
+        b.iter(|| {
+            let l = uapa_core::io::inspect::load_unchecked(&path).expect("load");
+            black_box(matches!(l, uapa_core::io::inspect::Loaded::Store { .. }))
         })
     });
     g.finish();

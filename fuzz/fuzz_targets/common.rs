@@ -1,5 +1,7 @@
 //! What the file-reading targets share: a scratch folder of this process, and the split of
 //! one fuzz input into the several files a reader takes.
+// Each target uses the part it needs.
+#![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -42,9 +44,4 @@ pub fn file(name: &str, bytes: &[u8]) -> PathBuf {
     let p = scratch().join(name);
     std::fs::write(&p, bytes).expect("scratch write");
     p
-}
-
-/// Removes `name` from the scratch folder if it is there.
-pub fn remove(name: &str) {
-    let _ = std::fs::remove_file(scratch().join(name));
 }

@@ -551,3 +551,26 @@ fn a_label_file_given_by_name_in_the_working_folder_is_named_in_errors() {
         "{e}"
     );
 }
+
+/// A robomimic-shaped file (found by `fuzz/`'s robomimic target) on which libhdf5 itself
+/// loops for ever reading `data@env_args` (a variable-length string in a damaged global
+/// heap). Read in-process it would hang `uapa inspect`; read first in a child process
+/// (`io::isolate`), it is refused after the time limit, the file named.
+#[test]
+fn a_file_that_hangs_libhdf5_is_refused_after_the_time_limit() {
+    let hang = common::repo().join("tests/tests/data/libhdf5-hang.hdf5");
+    let t = std::time::Instant::now();
+    let o = Command::new(common::bin())
+        .args(["inspect", hang.to_str().unwrap()])
+        .env("UAPA_HDF5_TIMEOUT", "3")
+        .output()
+        .expect("uapa runs");
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("libhdf5-hang.hdf5") && err.contains("did not finish reading it within 3.0 s"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(t.elapsed() < std::time::Duration::from_secs(60));
+}

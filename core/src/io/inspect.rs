@@ -25,7 +25,22 @@ pub enum Detected {
 
 /// Works out the format of `path` from its contents (HDF5 keys, JSON tag) or, for label
 /// pickles, from the file names around it.
+///
+/// An HDF5 file is first detected and read whole in a child process ([`super::isolate`]),
+/// so one that crashes or hangs libhdf5 is refused here, before this process touches it.
 pub fn detect(path: &Path) -> ReadResult<Detected> {
+    if path.is_file() && h5::looks_like_hdf5(path) {
+        super::isolate::probe(path, || {
+            if let Ok(d) = detect_here(path) {
+                let _ = read_detected(path, d);
+            }
+        })?;
+    }
+    detect_here(path)
+}
+
+/// [`detect`] in this process.
+fn detect_here(path: &Path) -> ReadResult<Detected> {
     if !path.exists() {
         return Err(ReadError::Open {
             path: path.to_path_buf(),
@@ -305,7 +320,13 @@ pub fn load(path: &Path) -> ReadResult<Loaded> {
 /// [`load`] without the dataset checks, for looking at damaged data (`uapa inspect`,
 /// `uapa export`).
 pub fn load_unchecked(path: &Path) -> ReadResult<Loaded> {
-    Ok(match detect(path)? {
+    let d = detect(path)?;
+    read_detected(path, d)
+}
+
+/// Reads `path`, detected as `d`, in this process.
+fn read_detected(path: &Path, d: Detected) -> ReadResult<Loaded> {
+    Ok(match d {
         Detected::D4rl => {
             let store = d4rl::read(path, &d4rl::ReadOptions::default())?;
             let env = store

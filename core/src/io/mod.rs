@@ -8,6 +8,7 @@
 //! | [`journal`] | the append-only vote journal of a labelling session beside a set |
 //! | [`tables`] | DataFrames as Parquet / CSV |
 //! | [`inspect`] | what a path holds (format detection), loading it, and the summaries `uapa inspect` prints |
+//! | [`isolate`] | HDF5 files read once in a child process first, so a libhdf5 crash or hang is an error |
 //! | [`validate`] | the checks every dataset passes before it is computed on (finite values, episodes) |
 //! | [`error`] | [`ReadError`] |
 //!
@@ -20,6 +21,7 @@ pub mod d4rl;
 pub mod error;
 pub mod h5;
 pub mod inspect;
+pub mod isolate;
 pub mod journal;
 pub mod labels;
 pub mod pickle;
