@@ -836,3 +836,18 @@ fn reading_ignores_a_lock_held_by_an_inherited_descriptor() {
     let store = r.unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(store.len(), 4);
 }
+
+/// Inputs the robomimic fuzz target found (fuzz/README.md), each a bug fixed in uapa:
+/// non-ASCII bytes in a fixed-length string of `mask/` (read through `FixedAscii::as_str`,
+/// a panic in debug builds), and a `mask/valid` whose layout claims 4 GB of contiguous
+/// storage in a 31 KB file (read at that size: 4 GB of RSS before libhdf5 failed).
+#[test]
+fn inputs_found_by_fuzzing_give_errors_not_panics_or_memory_bombs() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/fuzz");
+    let non_ascii = dir.join("robomimic-non-ascii-mask.hdf5");
+    // Either outcome is fine as long as it is one: the names come out with U+FFFD.
+    let _ = robomimic::read(&non_ascii, &Default::default());
+    let claim = dir.join("robomimic-storage-claim.hdf5");
+    let e = err_text(robomimic::read(&claim, &Default::default()).unwrap_err());
+    assert!(e.contains("mask/valid") && e.contains("stored"), "{e}");
+}

@@ -140,7 +140,7 @@ pub fn decode_budget(path: &Path) -> u64 {
 
 /// Element count of `c` after checking that reading it cannot exhaust memory: the shape's
 /// product must fit, and the decoded bytes (at `elem` bytes each, as they will be held in
-/// memory) must not exceed [`MAX_EXPANSION`] times the stored bytes (or [`SMALL_BYTES`]).
+/// memory, or the file's element size if larger) must not exceed [`MAX_EXPANSION`] times the stored bytes (or [`SMALL_BYTES`]).
 fn checked_size(path: &Path, key: &str, c: &hdf5::Container, elem: usize) -> ReadResult<usize> {
     let shape = c.shape();
     let bomb = |detail: String| ReadError::Value {
@@ -160,8 +160,15 @@ fn checked_size(path: &Path, key: &str, c: &hdf5::Container, elem: usize) -> Rea
                 shape_str(&shape)
             ))
         })?;
+    // libhdf5 converts through a buffer of the file's element size, which a damaged type
+    // can make far larger than the memory type (a 4 GB "fixed-length string").
+    let elem = c.dtype().map_or(elem, |t| t.size().max(elem));
     let bytes = (n as u64).saturating_mul(elem as u64);
-    let stored = c.storage_size();
+    // A damaged layout message can claim any storage size: what is stored is at most the
+    // file (external-file datasets aside, which uapa's formats do not use).
+    let stored = c
+        .storage_size()
+        .min(std::fs::metadata(path).map_or(0, |m| m.len()));
     if bytes > SMALL_BYTES && bytes / MAX_EXPANSION > stored {
         return Err(bomb(format!(
             "shape {} decodes to {bytes} bytes from {stored} stored (more than {MAX_EXPANSION}:1)",
@@ -438,10 +445,10 @@ pub fn scalar_text(path: &Path, key: &str, c: &hdf5::Container) -> ReadResult<St
     }
     Ok(match d {
         TypeDescriptor::VarLenUnicode => {
-            first(path, key, c.read_raw::<VarLenUnicode>().map_err(err)?)?.to_string()
+            lossy(first(path, key, c.read_raw::<VarLenUnicode>().map_err(err)?)?.as_bytes())
         }
         TypeDescriptor::VarLenAscii => {
-            first(path, key, c.read_raw::<VarLenAscii>().map_err(err)?)?.to_string()
+            lossy(first(path, key, c.read_raw::<VarLenAscii>().map_err(err)?)?.as_bytes())
         }
         TypeDescriptor::FixedAscii(_) | TypeDescriptor::FixedUnicode(_) => {
             let raw = c.read_raw::<u8>();
@@ -470,9 +477,19 @@ pub fn scalar_text(path: &Path, key: &str, c: &hdf5::Container) -> ReadResult<St
 
 fn fixed_string(c: &hdf5::Container) -> hdf5::Result<String> {
     let v = c.read_raw::<FixedAscii<1024>>()?;
-    Ok(v.first()
-        .map(|s| s.as_str().to_string())
-        .unwrap_or_default())
+    Ok(v.first().map(fixed_text).unwrap_or_default())
+}
+
+/// The text of a fixed-length string as read. Not `FixedAscii::as_str` (nor the `Display`
+/// of the variable-length types): they take the bytes as UTF-8 unchecked, and a damaged
+/// file's are not even ASCII (fuzzing found a panic in debug builds, undefined behaviour in
+/// release ones). Invalid bytes become U+FFFD.
+fn fixed_text<const N: usize>(s: &FixedAscii<N>) -> String {
+    lossy(s.as_bytes()).trim_end_matches('\0').to_string()
+}
+
+fn lossy(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
 }
 
 /// Reads attribute `name` of `loc` as text, `None` when absent.
@@ -512,19 +529,19 @@ pub fn read_strings(path: &Path, ds: &Dataset) -> ReadResult<Vec<String>> {
             .read_raw::<FixedAscii<256>>()
             .map_err(err)?
             .iter()
-            .map(|s| s.as_str().trim_end_matches('\0').to_string())
+            .map(fixed_text)
             .collect(),
         TypeDescriptor::VarLenUnicode => ds
             .read_raw::<VarLenUnicode>()
             .map_err(err)?
             .iter()
-            .map(|s| s.to_string())
+            .map(|s| lossy(s.as_bytes()))
             .collect(),
         TypeDescriptor::VarLenAscii => ds
             .read_raw::<VarLenAscii>()
             .map_err(err)?
             .iter()
-            .map(|s| s.to_string())
+            .map(|s| lossy(s.as_bytes()))
             .collect(),
         other => {
             return Err(ReadError::Dtype {

@@ -8,8 +8,10 @@
 //! endless loop cannot be caught in-process. A forked child runs the same read; if it dies
 //! by a signal or outlives the time limit, the file is refused naming the signal or the
 //! limit. Otherwise the parent reads the file itself (the child's result is not shipped
-//! back, so the cost is a second read: ~ms for small files; `make bench`'s `load` group has
-//! the 1 M-row figure).
+//! back, so the cost is a second read and a fork; `make bench` measures it on 1 M rows:
+//! `load/d4rl_1m_transitions_isolated` beside the in-process `load/d4rl_1m_transitions`).
+//! The child closes every inherited descriptor but 0–2 first: a copy of a descriptor another
+//! thread is writing through would keep that file's HDF5 lock while the child lives.
 //!
 //! `UAPA_HDF5_ISOLATE=0` reads in-process only; `UAPA_HDF5_TIMEOUT` (seconds) changes the
 //! limit, by default 120 s plus 1 s per 10 MB of file.

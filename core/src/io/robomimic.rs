@@ -572,10 +572,18 @@ fn write_to(path: &Path, s: &TrajectoryStore, o: &WriteOptions) -> ReadResult<()
     if !o.masks.is_empty() {
         let mg = f.create_group("mask").map_err(|e| err("mask", e))?;
         for (key, demos) in &o.masks {
-            let v: Vec<FixedAscii<16>> = demos
+            // Demo names come from episode names, which a file read earlier may have set.
+            let v: Vec<FixedAscii<64>> = demos
                 .iter()
-                .map(|d| FixedAscii::from_ascii(d.as_bytes()).expect("short ASCII demo name"))
-                .collect();
+                .map(|d| {
+                    FixedAscii::from_ascii(d.as_bytes()).map_err(|_| ReadError::Value {
+                        path: path.to_path_buf(),
+                        key: format!("mask/{key}"),
+                        detail: format!("demo name {d:?} is not ASCII of at most 64 bytes"),
+                        hint: "rename the episodes (demo_N) before writing".into(),
+                    })
+                })
+                .collect::<ReadResult<_>>()?;
             mg.new_dataset_builder()
                 .with_data(ndarray::ArrayView1::from(&v))
                 .create(key.as_str())
