@@ -80,7 +80,7 @@ fn gzip_variant_is_really_compressed() {
         },
     )
     .unwrap();
-    let f = hdf5::File::open(&gz).unwrap();
+    let f = uapa_core::io::h5::open(&gz).unwrap();
     let filters = f.dataset("observations").unwrap().filters();
     assert!(
         filters
@@ -197,7 +197,7 @@ fn robomimic_dataset_round_trip_with_masks_and_numeric_demo_order() {
     // arithmetic wraps on uint64 (`negative dimensions are not allowed`).
     {
         use hdf5::types::{IntSize, TypeDescriptor};
-        let f = hdf5::File::open(&p).unwrap();
+        let f = uapa_core::io::h5::open(&p).unwrap();
         let dtype = |loc: &hdf5::Location, name: &str| {
             loc.attr(name)
                 .unwrap()

@@ -174,7 +174,9 @@ fn concat(parts: Vec<TrajectoryStore>) -> TrajectoryStore {
 /// demonstration in each split and about 10 % in `valid` (robomimic's datasets hold a 10 %
 /// validation split). A single demonstration is all `train`.
 pub fn valid_split(n: usize) -> Vec<bool> {
-    (0..n).map(|i| n >= 2 && (n - 1 - i).is_multiple_of(10)).collect()
+    (0..n)
+        .map(|i| n >= 2 && (n - 1 - i).is_multiple_of(10))
+        .collect()
 }
 
 /// Writes demonstrations as a robomimic dataset with `train` / `valid` masks

@@ -138,6 +138,21 @@ pub fn decode_budget(path: &Path) -> u64 {
     len.saturating_mul(MAX_EXPANSION).max(SMALL_BYTES)
 }
 
+/// Refuses a read whose parts so far (up to `key`) decode to more than `budget` bytes.
+pub fn within_budget(path: &Path, key: &str, bytes: u64, budget: u64) -> ReadResult<()> {
+    if bytes <= budget {
+        return Ok(());
+    }
+    Err(ReadError::Value {
+        path: path.to_path_buf(),
+        key: key.to_string(),
+        detail: format!(
+            "the data up to here decode to {bytes} bytes, more than {budget} for a file of this size"
+        ),
+        hint: "the file is corrupt or crafted (parts sharing their stored data?)".into(),
+    })
+}
+
 /// Element count of `c` after checking that reading it cannot exhaust memory: the shape's
 /// product must fit, and the decoded bytes (at `elem` bytes each, as they will be held in
 /// memory, or the file's element size if larger) must not exceed [`MAX_EXPANSION`] times the stored bytes (or [`SMALL_BYTES`]).

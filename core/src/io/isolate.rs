@@ -11,7 +11,10 @@
 //! back, so the cost is a second read and a fork; `make bench` measures it on 1 M rows:
 //! `load/d4rl_1m_transitions_isolated` beside the in-process `load/d4rl_1m_transitions`).
 //! The child closes every inherited descriptor but 0–2 first: a copy of a descriptor another
-//! thread is writing through would keep that file's HDF5 lock while the child lives.
+//! thread is writing through would keep that file's HDF5 lock while the child lives. Between
+//! the fork and that close (the child's first step, but a loaded machine may not run it at
+//! once) such a lock can still be held: an open *with* HDF5 file locking by another thread
+//! may then fail with EAGAIN. uapa's own reads open without locking ([`super::h5::open`]).
 //!
 //! `UAPA_HDF5_ISOLATE=0` reads in-process only; `UAPA_HDF5_TIMEOUT` (seconds) changes the
 //! limit, by default 120 s plus 1 s per 10 MB of file.

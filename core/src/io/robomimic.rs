@@ -146,17 +146,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> ReadResult<RobomimicData> {
             .group(name)
             .map_err(|e| ReadError::hdf5(path, &format!("data/{name}"), e))?;
         acc.add_demo(path, &g, name, opts)?;
-        if acc.bytes() > budget {
-            return Err(ReadError::Value {
-                path: path.to_path_buf(),
-                key: format!("data/{name}"),
-                detail: format!(
-                    "the demos up to here decode to {} bytes, more than {budget} for a file of this size",
-                    acc.bytes()
-                ),
-                hint: "the file is corrupt or crafted (demos sharing their data?)".into(),
-            });
-        }
+        h5::within_budget(path, &format!("data/{name}"), acc.bytes(), budget)?;
     }
     let has_obs = acc.obs.is_some();
     let has_rewards = acc.rewards_seen;
