@@ -26,17 +26,22 @@ pub enum Detected {
 /// Works out the format of `path` from its contents (HDF5 keys, JSON tag) or, for label
 /// pickles, from the file names around it.
 ///
-/// An HDF5 file is first detected and read whole in a child process ([`super::isolate`]),
-/// so one that crashes or hangs libhdf5 is refused here, before this process touches it.
+/// An HDF5 file is first opened in a child process ([`super::isolate`]), so one that crashes
+/// or hangs libhdf5 is refused before this process touches it.
 pub fn detect(path: &Path) -> ReadResult<Detected> {
-    if path.is_file() && h5::looks_like_hdf5(path) {
-        super::isolate::probe(path, || {
-            if let Ok(d) = detect_here(path) {
-                let _ = read_detected(path, d);
-            }
-        })?;
-    }
+    probe_hdf5(path, || {
+        let _ = detect_here(path);
+    })?;
     detect_here(path)
+}
+
+/// [`super::isolate::probe`] for HDF5 files; other files pass.
+fn probe_hdf5(path: &Path, read: impl FnOnce()) -> ReadResult<()> {
+    if path.is_file() && h5::looks_like_hdf5(path) {
+        super::isolate::probe(path, read)
+    } else {
+        Ok(())
+    }
 }
 
 /// [`detect`] in this process.
@@ -319,8 +324,16 @@ pub fn load(path: &Path) -> ReadResult<Loaded> {
 
 /// [`load`] without the dataset checks, for looking at damaged data (`uapa inspect`,
 /// `uapa export`).
+///
+/// An HDF5 file is detected and read whole in a child process first (once: not through
+/// [`detect`], whose probe only opens it).
 pub fn load_unchecked(path: &Path) -> ReadResult<Loaded> {
-    let d = detect(path)?;
+    probe_hdf5(path, || {
+        if let Ok(d) = detect_here(path) {
+            let _ = read_detected(path, d);
+        }
+    })?;
+    let d = detect_here(path)?;
     read_detected(path, d)
 }
 
