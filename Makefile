@@ -10,7 +10,7 @@ UAPA_FIXTURES ?= $(abspath ../shared/fixtures)
 export UAPA_FIXTURES
 UAPA := target/debug/uapa
 
-.PHONY: all setup setup-manip build demo test test-slurm lint fmt fuzz bench bench-compare notebooks rerun-viewer clean-deps help
+.PHONY: all setup setup-manip build demo test test-slurm lint fmt fuzz bench bench-compare robomimic-check notebooks rerun-viewer clean-deps help
 
 all: test
 
@@ -23,6 +23,7 @@ help:
 	@echo "make fuzz   - run every fuzz target for a short smoke time each (FUZZ_SECONDS=60)"
 	@echo "make bench  - criterion benchmarks, summarised in reports/bench.md"
 	@echo "make bench-compare - uapa vs PyTorch/h5py/pandas/gymnasium, ratios in reports/bench-compare.md"
+	@echo "make robomimic-check - every manipulation task's generated file loaded by robomimic's own SequenceDataset"
 	@echo "make notebooks - execute every notebook headless (installs Jupyter and evcxr)"
 	@echo "make rerun-viewer - install the rerun viewer matching uapa's recordings"
 
@@ -83,6 +84,11 @@ bench: setup
 bench-compare: setup
 	@./scripts/setup-bench-venv.sh
 	@python3 scripts/bench-compare.py $(BENCH_COMPARE_ARGS)
+
+# A generated file of every manipulation task, loaded by robomimic's own loader (needs
+# torch: the bench venv).
+robomimic-check: build
+	@./scripts/robomimic-check.sh
 
 # Every notebook executed headless with the evcxr kernel; outputs written into the .ipynb.
 notebooks: setup

@@ -23,6 +23,9 @@ targets=("$@")
 # the largest input: the seeds are a few KB, real label files are cut to 50 queries.
 rss_mb="${FUZZ_RSS_MB:-2048}"
 max_len=65536
+# Seconds one input may run before it counts as a time-out (libhdf5's endless loops cost
+# this much each; the slowest valid seed takes well under a second).
+timeout="${FUZZ_TIMEOUT:-20}"
 
 command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked
 "$root/scripts/setup-gym-venv.sh"
@@ -45,7 +48,9 @@ status=0
 bin="$root/fuzz/target/x86_64-unknown-linux-gnu/debug"
 for t in "${targets[@]}"; do
   mkdir -p "corpus/$t" "artifacts/$t"
-  log="$(mktemp)"
+  # Each run's libFuzzer output is kept (git-ignored) for a look at what it did.
+  mkdir -p logs
+  log="logs/$t-$(date -u +%Y%m%dT%H%M%S).log"
   set +e
   # Fork mode: libFuzzer runs the target in child processes and goes on after a crash,
   # timeout or out-of-memory (each leaves an artifact), so a known libhdf5 bug does not
@@ -61,7 +66,7 @@ for t in "${targets[@]}"; do
   cargo fuzz run --dev "$t" "corpus/$t" "$seeds/$t" -- \
     -fork=1 -ignore_crashes=1 -ignore_timeouts=1 -ignore_ooms=1 \
     -max_total_time="$secs" -max_len="$max_len" -rss_limit_mb="$rss_mb" -malloc_limit_mb=1048576 \
-    -timeout=20 -artifact_prefix="artifacts/$t/" >"$log" 2>&1
+    -timeout="$timeout" -artifact_prefix="artifacts/$t/" >"$log" 2>&1
   rc=$?
   set -e
   last=$(grep -E '^#[0-9]+:' "$log" | tail -1)
@@ -71,14 +76,17 @@ for t in "${targets[@]}"; do
   n=$(find "artifacts/$t" -type f | wc -l)
   printf '%-13s %6ss  %10s execs  cov %6s  peak RSS %5s MB  exit %s  artifacts %s\n' \
     "$t" "$secs" "${execs:-0}" "$cov" "$rss" "$rc" "$n"
-  if [ "$rc" -ne 0 ]; then
+  # In fork mode libFuzzer ends with the exit status of the last job that crashed
+  # ("INFO: exiting: 1"), so a run that found anything exits non-zero by design: the
+  # triage below decides. Any other non-zero exit (no such line) is a failure of the run.
+  if [ "$rc" -ne 0 ] && ! grep -q '^INFO: exiting: ' "$log"; then
     status=1
-    tail -5 "$log"
+    grep -v '^ *[0-9]*: \|^ *at ' "$log" | tail -5
   fi
   if [ "$n" -gt 0 ]; then
     ASAN_OPTIONS="allocator_may_return_null=1" LSAN_OPTIONS="suppressions=$root/fuzz/lsan.supp" \
       python3 "$root/scripts/fuzz_triage.py" "$bin/$t" "artifacts/$t" | sed 's/^/    /' || status=1
   fi
-  rm -f "$log" "$log.rss"
+  rm -f "$log.rss"
 done
 exit $status

@@ -201,9 +201,10 @@ def pickle_seeds(out: Path, fixtures: Path) -> None:
 
 
 def worker_seeds(out: Path) -> None:
-    make = {"ok": True, "protocol": 1, "pid": 7, "obs_keys": [["object", 3], ["robot0_eef_pos", 3]],
+    make = {"ok": True, "protocol": 2, "pid": 7, "obs_keys": [["object", 3], ["robot0_eef_pos", 3]],
             "act_dim": 7, "tasks": 1, "state_dim": 5, "env_args": {"env_name": "Lift"},
-            "bodies": ["world", "base", "cube"], "parents": [0, 0, 1]}
+            "bodies": ["world", "base", "cube"], "parents": [0, 0, 1],
+            "privileged": {"square_peg": [0.23, 0.1, 0.85], "square_handle": [0.054]}}
     reset = {"ok": True, "obs": [0.1] * 6, "state": [0.0] * 5, "xpos": [0.0] * 9}
     step = {"ok": True, "obs": [0.2] * 6, "reward": 0.25, "terminated": False, "tasks_done": 0,
             "state": [0.0] * 5, "xpos": [1.0] * 9}

@@ -18,6 +18,7 @@ from pathlib import Path
 # Frames that only report the failure: the sanitizer runtime and its interceptors,
 # libFuzzer, the C library, Rust's panic machinery.
 SKIP = re.compile(r"compiler-rt|sanitizer|__asan|__interceptor|fuzzer::|libc\.so|libc-start|"
+                  r"sysdeps/|csu/|"
                   r"std::panicking|core::panicking|rust_begin_unwind|std::sys::|__rustc::|"
                   r"libfuzzer_sys|backtrace|abort")
 FRAME = re.compile(r"^\s*#\d+ 0x[0-9a-f]+ in (.*)$")

@@ -442,10 +442,12 @@ Locomotion: behaviour policies default to datasets/policies/<env>.json (committe
 `uapa policies train`). The quick preset collects 5 000 transitions; the D4RL size is
 1 000 000 (200 000 for medium-replay), set with --steps.
 
-Manipulation (lift; --kind scripted): a phase-based scripted expert runs in robosuite
+Manipulation (lift, can, square; --kind scripted): a phase-based scripted expert runs in robosuite
 workers (.deps/venv-manip, `make setup-manip`) with Gaussian noise on its translation
 actions at each --noise level (equal shares of --steps), so the demonstrations are of graded
-quality; they end at their first success, as robomimic's do. Written as a robomimic dataset
+quality; they end at their first success, as robomimic's do. --episodes N runs N whole
+episodes per noise level instead (to measure an expert's success rate; printed per level).
+Written as a robomimic dataset
 (obs/, next_obs/, states, train/valid masks, env_args). robosuite steps at ~150 steps/s per
 worker here: 20 000 transitions take ~1 min with 2 workers. --kind random: uniform random
 actions in any manipulation task (lift, can, square, transport, kitchen), same layout.
@@ -455,9 +457,10 @@ Examples:
   uapa datasets generate halfcheetah --kind random --steps 1000000 --out halfcheetah-random-uapa.hdf5
   uapa datasets generate lift --kind scripted --steps 20000 --out lift-scripted.hdf5
   uapa datasets generate lift --kind scripted --noise 0,0.5 --batch 4 --out lift-two-levels.hdf5
+  uapa datasets generate square --kind scripted --episodes 50 --out square-50-per-level.hdf5
   uapa datasets generate kitchen --kind random --steps 2000 --out kitchen-random.hdf5")]
     Generate {
-        /// halfcheetah, hopper, lift (scripted or random), can, square, transport, kitchen
+        /// halfcheetah, hopper, lift, can, square (scripted or random), transport, kitchen
         /// (random).
         env: String,
         /// Dataset kind.

@@ -196,21 +196,25 @@ fn scripted(
         );
     }
     if !env.is_manipulation() {
-        bail!("--kind scripted is for manipulation tasks (lift); locomotion uses random, medium, medium-replay, expert or medium-expert");
+        bail!("--kind scripted is for manipulation tasks (lift, can, square); locomotion uses random, medium, medium-replay, expert or medium-expert");
     }
-    if episodes.is_some() {
-        bail!("--episodes is not supported for manipulation tasks: set --steps (transitions)");
-    }
-    if steps == 0 {
-        bail!("--steps must be at least 1");
+    if episodes == Some(0) || steps == 0 {
+        bail!("--steps and --episodes must be at least 1");
     }
     if let Some(bad) = noise.iter().find(|n| !n.is_finite() || **n < 0.0) {
         bail!("--noise levels must be finite and ≥ 0 (got {bad})");
     }
-    let b = bar(steps as u64, if random { "random" } else { "demos" });
+    // Whole episodes end at their success, so their total is not known ahead: the bar
+    // counts up to the most they can take (every episode to the horizon).
+    let levels = if random { 1 } else { noise.len() };
+    let most = episodes.map_or(steps, |n| {
+        n * levels * uapa_core::envs::WorkerOptions::new(env).horizon
+    });
+    let b = bar(most as u64, if random { "random" } else { "demos" });
     let spec = uapa_core::envs::demos::ScriptedSpec {
         env,
         steps,
+        episodes,
         noise,
         seed,
         workers,

@@ -1,4 +1,4 @@
-"""uapa environment worker, protocol version 1.
+"""uapa environment worker, protocol version 2.
 
 One process holds one manipulation environment (robosuite or gymnasium-robotics) and
 answers one JSON object per line on stdin with one JSON object per line on stdout. The Rust
@@ -18,7 +18,7 @@ import json
 import os
 import sys
 
-PROTOCOL = 1
+PROTOCOL = 2
 
 # robosuite tasks: (robosuite name, robots, extra arguments, robomimic low-dim keys). The keys
 # are concatenated in sorted order, the order uapa's robomimic reader uses by default, so a
@@ -105,7 +105,32 @@ class Robosuite:
             "env_args": self.env_args,
             "bodies": [m.body_id2name(i) or f"body{i}" for i in range(m.nbody)],
             "parents": [int(p) for p in m.body_parentid],
+            "privileged": self.privileged(),
         }
+
+    def privileged(self):
+        """Scene constants the scripted experts need and the observation lacks (protocol 2).
+
+        Read from the built simulator, so they follow robosuite's arena, not a copy of it.
+        """
+        env, out = self.env, {}
+        if hasattr(env, "target_bin_placements"):
+            # PickPlace's `not_in_bin`: the can's quadrant of bin 2 (x and y ranges) and the
+            # height under which an object counts as in the bin.
+            i = env.object_to_id["can"]
+            x0 = env.bin2_pos[0] if i in (1, 3) else env.bin2_pos[0] - env.bin_size[0] / 2
+            y0 = env.bin2_pos[1] if i in (2, 3) else env.bin2_pos[1] - env.bin_size[1] / 2
+            out["can_bin"] = [float(x0), float(x0 + env.bin_size[0] / 2),
+                              float(y0), float(y0 + env.bin_size[1] / 2),
+                              float(env.bin2_pos[2] + 0.1)]
+        if hasattr(env, "peg1_body_id"):
+            # The square nut's peg, and how far its handle site sits from its centre.
+            d, m = env.sim.data, env.sim.model
+            out["square_peg"] = [float(v) for v in d.body_xpos[env.peg1_body_id]]
+            h = d.site_xpos[m.site_name2id("SquareNut_handle_site")]
+            c = d.site_xpos[m.site_name2id("SquareNut_center_site")]
+            out["square_handle"] = [float(self.np.linalg.norm(h[:2] - c[:2]))]
+        return out
 
     def xpos(self):
         return self.env.sim.data.xpos.ravel()
@@ -162,6 +187,7 @@ class Kitchen:
             "env_args": self.env_args,
             "bodies": [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, i) or f"body{i}" for i in range(m.nbody)],
             "parents": [int(p) for p in m.body_parentid],
+            "privileged": {},
         }
 
     def xpos(self):

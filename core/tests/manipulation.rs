@@ -3,7 +3,7 @@
 //! interpreter is absent (plain `cargo test` on a machine without the set-up).
 
 use uapa_core::envs::rollout::{collect_in, Episodes};
-use uapa_core::envs::scripted::LiftExpert;
+use uapa_core::envs::scripted::{self, yaw, Noisy};
 use uapa_core::envs::{step_all, Env, EnvError, EnvKind, WorkerEnv, WorkerOptions};
 
 fn options(kind: EnvKind) -> Option<WorkerOptions> {
@@ -36,9 +36,16 @@ fn trace(w: &mut WorkerEnv, seed: u64, steps: usize) -> Vec<(Vec<f64>, f64, Opti
 }
 
 #[test]
-fn lift_and_kitchen_workers_step_and_reset_reproducibly() {
-    for (kind, obs_dim, act_dim, tasks) in [(EnvKind::Lift, 19, 7, 1), (EnvKind::Kitchen, 59, 9, 4)]
-    {
+fn workers_step_and_reset_reproducibly() {
+    // robosuite runs with `hard_reset = False`: a reset must not depend on the episodes
+    // before it (the scripted experts' datasets seed each episode), checked for every task
+    // with an expert as well as Kitchen.
+    for (kind, obs_dim, act_dim, tasks) in [
+        (EnvKind::Lift, 19, 7, 1),
+        (EnvKind::Can, 23, 7, 1),
+        (EnvKind::Square, 23, 7, 1),
+        (EnvKind::Kitchen, 59, 9, 4),
+    ] {
         let Some(mut opts) = options(kind) else {
             return;
         };
@@ -143,37 +150,98 @@ fn a_killed_worker_gives_an_error_naming_task_and_seed() {
     assert!(msg.contains("make setup-manip"), "{msg}");
 }
 
+/// Workers of `kind` with episodes of `horizon` steps, as `Env`s, and their spec.
+fn envs(
+    kind: EnvKind,
+    horizon: usize,
+    n: usize,
+) -> Option<(Vec<Box<dyn Env>>, uapa_core::envs::worker::WorkerSpec)> {
+    let mut opts = options(kind)?;
+    opts.horizon = horizon;
+    let ws = WorkerEnv::spawn_many(&opts, n).expect("start");
+    let spec = ws[0].spec().clone();
+    Some((
+        ws.into_iter()
+            .map(|w| Box::new(w) as Box<dyn Env>)
+            .collect(),
+        spec,
+    ))
+}
+
 #[test]
-fn the_scripted_lift_expert_lifts_the_cube() {
-    let Some(mut opts) = options(EnvKind::Lift) else {
+fn the_scripted_experts_succeed_without_noise() {
+    // (task, horizon, episodes): robomimic's scripted-free horizons are 400; the experts
+    // need ~60 (Lift), ~110 (Can) and ~130 (Square) steps.
+    for (kind, horizon, episodes) in [
+        (EnvKind::Lift, 120, 4),
+        (EnvKind::Can, 200, 2),
+        (EnvKind::Square, 220, 2),
+    ] {
+        let Some((mut envs, wspec)) = envs(kind, horizon, 2) else {
+            return;
+        };
+        let expert = scripted::expert(kind, &wspec).expect("an expert");
+        let policy = Noisy {
+            expert: expert.as_ref(),
+            noise: 0.0,
+        };
+        let spec = Episodes {
+            episodes,
+            max_steps: None,
+            seed: 42,
+            stop_on_success: true,
+        };
+        let c = collect_in(&policy, &mut envs, &spec, &mut |_| {}).expect("collect");
+        assert_eq!(c.tasks_done.len(), episodes);
+        let succeeded = c.tasks_done.iter().filter(|&&d| d == 1).count();
+        assert!(
+            succeeded + 1 >= episodes && succeeded >= 1,
+            "{kind:?}: the noiseless expert succeeded {succeeded} of {episodes}: {:?}",
+            c.tasks_done
+        );
+        // Successful demos end at their success, as a termination, like robomimic's.
+        assert!(
+            c.store.terminals.iter().filter(|&&t| t).count() >= succeeded,
+            "{kind:?}"
+        );
+        assert!(c.store.len() < episodes * horizon, "{kind:?}");
+        if kind == EnvKind::Lift {
+            // robosuite's flattened MjSimState (time, qpos, qvel).
+            assert_eq!(c.store.states.as_ref().unwrap().cols, 32);
+        }
+    }
+}
+
+#[test]
+fn the_lift_expert_turns_the_fingers_square_to_the_cube() {
+    // Regression: the yaw gain had the wrong sign and turned the fingers to 45° off the
+    // cube's faces, the worst alignment (the grasp worked anyway, so nothing else saw it).
+    let Some(opts) = options(EnvKind::Lift) else {
         return;
     };
-    opts.horizon = 120;
-    let mut envs: Vec<Box<dyn Env>> = WorkerEnv::spawn_many(&opts, 2)
-        .expect("start")
-        .into_iter()
-        .map(|w| Box::new(w) as Box<dyn Env>)
-        .collect();
-    let spec = Episodes {
-        episodes: 4,
-        max_steps: None,
-        seed: 42,
-        stop_on_success: true,
+    let mut w = WorkerEnv::spawn(&opts).expect("start");
+    let mut obs = w.reset_seed(1003).expect("reset");
+    let quarter = std::f64::consts::FRAC_PI_2;
+    let err = |o: &[f64]| {
+        let e = (yaw(&o[3..7]) - yaw(&o[13..17])).rem_euclid(quarter);
+        e.min(quarter - e)
     };
-    let c = collect_in(&LiftExpert { noise: 0.0 }, &mut envs, &spec, &mut |_| {}).expect("collect");
-    assert_eq!(c.tasks_done.len(), 4);
-    let succeeded = c.tasks_done.iter().filter(|&&d| d == 1).count();
+    let start = err(&obs);
+    for _ in 0..25 {
+        let mut a = scripted::LiftExpert::action(&obs);
+        a[..3].fill(0.0);
+        obs = w.step(&a).expect("step").obs;
+    }
     assert!(
-        succeeded >= 3,
-        "noiseless expert lifted {succeeded} of 4: {:?}",
-        c.tasks_done
+        start > 3f64.to_radians(),
+        "seed 1003 starts aligned: pick another"
     );
-    // Successful demos end at their success, as a termination, like robomimic's.
-    assert_eq!(c.store.episodes.len(), 4);
-    assert!(c.store.terminals.iter().filter(|&&t| t).count() >= succeeded);
-    assert!(c.store.len() < 4 * 120);
-    // The states are robosuite's flattened MjSimState (time, qpos, qvel).
-    assert_eq!(c.store.states.as_ref().unwrap().cols, 32);
+    assert!(
+        err(&obs) < 2f64.to_radians(),
+        "yaw error {}° after 25 steps (from {}°)",
+        err(&obs).to_degrees(),
+        start.to_degrees()
+    );
 }
 
 #[test]

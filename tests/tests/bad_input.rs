@@ -574,3 +574,24 @@ fn a_file_that_hangs_libhdf5_is_refused_after_the_time_limit() {
     assert!(!err.contains("panicked"), "{err}");
     assert!(t.elapsed() < std::time::Duration::from_secs(60));
 }
+
+/// A robomimic-shaped file found by fuzzing (`fuzz/README.md`) on which libhdf5 1.10.8
+/// dereferences NULL in `H5VM_memcpyvv` while reading a contiguous dataset (its sieve buffer
+/// of a size read from the file could not be allocated). Read in-process, `uapa inspect`
+/// dies of SIGSEGV (exit 139, checked with `UAPA_HDF5_ISOLATE=0`); read first in a child
+/// process it is refused with the signal named.
+#[test]
+fn a_file_that_crashes_libhdf5_is_refused_naming_the_signal() {
+    let segv = common::repo().join("tests/tests/data/libhdf5-segv.hdf5");
+    let o = Command::new(common::bin())
+        .args(["inspect", segv.to_str().unwrap()])
+        .output()
+        .expect("uapa runs");
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("libhdf5-segv.hdf5") && err.contains("SIGSEGV") && err.contains("corrupt"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+}

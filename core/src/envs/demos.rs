@@ -1,7 +1,7 @@
 //! Scripted demonstrations for the manipulation tasks, written as robomimic HDF5.
 //!
 //! Robomimic's datasets are human teleoperation; to work without downloading them, a scripted
-//! expert ([`crate::envs::scripted::LiftExpert`]) runs in the task's workers with Gaussian
+//! expert ([`crate::envs::scripted`]: Lift, Can, Square) runs in the task's workers with Gaussian
 //! noise on its translation actions at several levels, so the demonstrations are of graded
 //! quality (the spread of successes and failures that preference labels need). Each noise
 //! level gets an equal share of the transition budget; episode `k` of level `l` is reset
@@ -16,8 +16,9 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use crate::data::store::TrajectoryStore;
+use crate::envs::reply::WorkerSpec;
 use crate::envs::rollout::{collect_in, Episodes, RandomPolicy};
-use crate::envs::scripted::LiftExpert;
+use crate::envs::scripted::{self, Noisy};
 use crate::envs::{Env, EnvError, EnvKind, WorkerEnv, WorkerOptions};
 use crate::io::robomimic::{self, WriteOptions};
 use crate::io::ReadResult;
@@ -28,10 +29,14 @@ pub const NOISE_LEVELS: [f64; 4] = [0.0, 0.2, 0.5, 1.0];
 /// What [`generate`] makes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScriptedSpec {
-    /// The task (only Lift has a scripted expert so far).
+    /// The task (Lift, Can and Square have a scripted expert; any manipulation task has
+    /// [`random`] data).
     pub env: EnvKind,
-    /// Transitions in all (split equally over the noise levels).
+    /// Transitions in all (split equally over the noise levels); unused with `episodes`.
     pub steps: usize,
+    /// Whole episodes per noise level instead of a transition budget (for measuring an
+    /// expert's success rate: every episode runs to its success or the horizon).
+    pub episodes: Option<usize>,
     /// Noise levels (standard deviations on the translation actions).
     pub noise: Vec<f64>,
     /// Seed.
@@ -56,10 +61,11 @@ pub struct Demos {
 /// Uniform random actions in [−1, 1] in any manipulation task (`spec.noise` is unused):
 /// data for smoke tests and for tasks without a scripted expert.
 pub fn random(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<Demos, EnvError> {
-    let (mut envs, keys, env_args) = workers(spec)?;
+    let (mut envs, wspec) = workers(spec)?;
+    let (keys, env_args) = (wspec.obs_keys, wspec.env_args);
     let episodes = Episodes {
-        episodes: spec.steps,
-        max_steps: Some(spec.steps),
+        episodes: spec.episodes.unwrap_or(spec.steps),
+        max_steps: spec.episodes.is_none().then_some(spec.steps),
         seed: spec.seed,
         stop_on_success: true,
     };
@@ -74,7 +80,7 @@ pub fn random(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<De
     ))
 }
 
-type Workers = (Vec<Box<dyn Env>>, Vec<(String, usize)>, serde_json::Value);
+type Workers = (Vec<Box<dyn Env>>, WorkerSpec);
 
 fn workers(spec: &ScriptedSpec) -> Result<Workers, EnvError> {
     let mut opts = WorkerOptions::new(spec.env);
@@ -82,13 +88,12 @@ fn workers(spec: &ScriptedSpec) -> Result<Workers, EnvError> {
         opts.horizon = h.max(1);
     }
     let workers = WorkerEnv::spawn_many(&opts, spec.workers.max(1))?;
-    let keys = workers[0].spec().obs_keys.clone();
-    let env_args = workers[0].spec().env_args.clone();
+    let wspec = workers[0].spec().clone();
     let envs = workers
         .into_iter()
         .map(|w| Box::new(w) as Box<dyn Env>)
         .collect();
-    Ok((envs, keys, env_args))
+    Ok((envs, wspec))
 }
 
 fn finish(
@@ -115,30 +120,39 @@ fn finish(
 
 /// Runs the scripted expert of `spec.env` at every noise level in `spec.workers` workers.
 pub fn generate(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<Demos, EnvError> {
-    if spec.env != EnvKind::Lift {
+    if !matches!(spec.env, EnvKind::Lift | EnvKind::Can | EnvKind::Square) {
         return Err(EnvError::Unsupported(format!(
-            "no scripted expert for {} yet (only lift); read robomimic's own datasets instead (`uapa inspect FILE.hdf5`)",
+            "no scripted expert for {} yet (lift, can and square have one); read robomimic's own datasets instead (`uapa inspect FILE.hdf5`)",
             spec.env.d4rl_name()
         )));
     }
-    if spec.noise.is_empty() || spec.steps == 0 {
+    if spec.noise.is_empty() || spec.steps == 0 || spec.episodes == Some(0) {
         return Err(EnvError::Unsupported(
             "scripted demonstrations need at least one noise level and one step".into(),
         ));
     }
-    let (mut envs, keys, env_args) = workers(spec)?;
+    let (mut envs, wspec) = workers(spec)?;
+    let expert = scripted::expert(spec.env, &wspec).map_err(EnvError::Unsupported)?;
+    let (keys, env_args) = (wspec.obs_keys, wspec.env_args);
     let share = spec.steps.div_ceil(spec.noise.len());
     let mut parts = Vec::new();
     let mut levels = Vec::new();
     let mut done_before = 0;
     for (l, &noise) in spec.noise.iter().enumerate() {
         let episodes = Episodes {
-            episodes: share,
-            max_steps: Some(share.min(spec.steps - done_before)),
+            episodes: spec.episodes.unwrap_or(share),
+            max_steps: spec
+                .episodes
+                .is_none()
+                .then(|| share.min(spec.steps.saturating_sub(done_before))),
             seed: spec.seed.wrapping_add(100_000 * l as u64),
             stop_on_success: true,
         };
-        let c = collect_in(&LiftExpert { noise }, &mut envs, &episodes, &mut |n| {
+        let policy = Noisy {
+            expert: expert.as_ref(),
+            noise,
+        };
+        let c = collect_in(&policy, &mut envs, &episodes, &mut |n| {
             progress(done_before + n)
         })?;
         done_before += c.store.len();

@@ -6,11 +6,16 @@
 //! reply carries is checked to be finite, and every width to fit the arithmetic done on it,
 //! so a broken reply is an error naming the field, never a panic or a NaN fed to a policy.
 
+use std::collections::BTreeMap;
+
 use serde_json::Value;
 
 /// Largest width of one observation key, action or state the library accepts from a worker
 /// (the widest real one, Transport's state, has a few hundred values).
 pub const MAX_WIDTH: u64 = 1 << 20;
+
+/// Most privileged constants a `make` reply may name, and most values in one.
+const MAX_PRIVILEGED: usize = 64;
 
 /// What a worker reports about its task when it starts.
 #[derive(Debug, Clone, PartialEq)]
@@ -30,6 +35,10 @@ pub struct WorkerSpec {
     pub bodies: Vec<String>,
     /// Parent of each body.
     pub parents: Vec<usize>,
+    /// Scene constants the scripted experts read and the observation lacks, by name
+    /// (protocol 2; e.g. `can_bin`, `square_peg`): finite numbers, at most 64 names of at
+    /// most 64 values.
+    pub privileged: BTreeMap<String, Vec<f64>>,
 }
 
 impl WorkerSpec {
@@ -43,6 +52,23 @@ impl WorkerSpec {
             env_args: Value::Null,
             bodies: Vec::new(),
             parents: Vec::new(),
+            privileged: BTreeMap::new(),
+        }
+    }
+
+    /// The privileged constant `name` with `len` values, or an error saying the worker
+    /// lacks it (a worker older than the expert that asks).
+    pub fn constant(&self, name: &str, len: usize) -> Result<&[f64], String> {
+        match self.privileged.get(name) {
+            Some(v) if v.len() == len => Ok(v),
+            Some(v) => Err(format!(
+                "the worker's privileged `{name}` has {} values, expected {len}",
+                v.len()
+            )),
+            None => Err(format!(
+                "the worker sends no privileged `{name}` (it has: {:?})",
+                self.privileged.keys().collect::<Vec<_>>()
+            )),
         }
     }
 
@@ -114,8 +140,12 @@ fn clip(line: &str) -> String {
 
 /// The finite number array `key`.
 fn floats(v: &Value, key: &str) -> Result<Vec<f64>, String> {
-    let a = v
-        .get(key)
+    finite(v.get(key), key)
+}
+
+/// `x` as an array of finite numbers, named `key` in errors.
+fn finite(x: Option<&Value>, key: &str) -> Result<Vec<f64>, String> {
+    let a = x
         .and_then(Value::as_array)
         .and_then(|a| a.iter().map(Value::as_f64).collect::<Option<Vec<f64>>>())
         .ok_or_else(|| format!("reply has no number array `{key}`"))?;
@@ -150,6 +180,34 @@ fn bounded(v: &Value, k: &str, max: u64) -> Result<u64, String> {
         return Err(format!("`make` reply's `{k}` = {n} exceeds {max}"));
     }
     Ok(n)
+}
+
+/// The `privileged` object of a `make` reply (absent: none): names to finite number arrays.
+fn privileged(v: &Value) -> Result<BTreeMap<String, Vec<f64>>, String> {
+    let Some(p) = v.get("privileged") else {
+        return Ok(BTreeMap::new());
+    };
+    let p = p
+        .as_object()
+        .ok_or("`make` reply's `privileged` is not an object of number arrays")?;
+    if p.len() > MAX_PRIVILEGED {
+        return Err(format!(
+            "`make` reply names {} privileged constants, more than {MAX_PRIVILEGED}",
+            p.len()
+        ));
+    }
+    let mut out = BTreeMap::new();
+    for (name, x) in p {
+        if x.as_array().is_some_and(|a| a.len() > MAX_PRIVILEGED) {
+            return Err(format!(
+                "`make` reply's privileged `{name}` has more than {MAX_PRIVILEGED} values"
+            ));
+        }
+        let values =
+            finite(Some(x), name).map_err(|e| format!("`make` reply's privileged: {e}"))?;
+        out.insert(name.clone(), values);
+    }
+    Ok(out)
 }
 
 /// Parses a `make` reply (checked with [`parse_line`] first) speaking `protocol`.
@@ -206,6 +264,7 @@ pub fn spec(v: &Value, protocol: u32) -> Result<WorkerSpec, String> {
             bodies.len()
         ));
     }
+    let privileged = privileged(v)?;
     Ok(WorkerSpec {
         obs_keys: obs_keys.into_iter().map(|(n, w)| (n, w as usize)).collect(),
         act_dim: bounded(v, "act_dim", MAX_WIDTH)? as usize,
@@ -214,6 +273,7 @@ pub fn spec(v: &Value, protocol: u32) -> Result<WorkerSpec, String> {
         env_args: v.get("env_args").cloned().unwrap_or(Value::Null),
         bodies,
         parents,
+        privileged,
     })
 }
 
@@ -290,6 +350,30 @@ mod tests {
         assert_eq!(s.obs_dim(), 5);
         assert_eq!((s.act_dim, s.tasks, s.state_dim), (7, 1, 4));
         assert!(spec(&make_reply(), 2).unwrap_err().contains("protocol"));
+    }
+
+    #[test]
+    fn privileged_constants_are_read_and_checked() {
+        assert!(spec(&make_reply(), 1).unwrap().privileged.is_empty());
+        let with = |p: &str| {
+            let mut v = make_reply();
+            v["privileged"] = serde_json::from_str(p).unwrap();
+            spec(&v, 1)
+        };
+        let s = with(r#"{"square_peg": [0.23, 0.1, 0.85]}"#).unwrap();
+        assert_eq!(s.constant("square_peg", 3).unwrap(), [0.23, 0.1, 0.85]);
+        assert!(s
+            .constant("square_peg", 2)
+            .unwrap_err()
+            .contains("expected 2"));
+        assert!(s
+            .constant("can_bin", 5)
+            .unwrap_err()
+            .contains("no privileged `can_bin`"));
+        assert!(with(r#"[1, 2]"#).unwrap_err().contains("not an object"));
+        assert!(with(r#"{"a": ["x"]}"#).unwrap_err().contains("`a`"));
+        let long = format!(r#"{{"a": [{}]}}"#, vec!["1"; 65].join(","));
+        assert!(with(&long).unwrap_err().contains("more than 64 values"));
     }
 
     #[test]

@@ -26,7 +26,7 @@ pub use super::reply::WorkerSpec;
 use super::{Env, EnvError, EnvKind, Step};
 
 /// Version of the line protocol spoken with the worker script.
-pub const PROTOCOL: u32 = 1;
+pub const PROTOCOL: u32 = 2;
 
 /// The worker script, as committed.
 pub const SCRIPT: &str = include_str!("../../python/env_worker.py");

@@ -92,6 +92,7 @@ fn scripted_dataset(
     let spec = crate::envs::demos::ScriptedSpec {
         env,
         steps: g.steps,
+        episodes: None,
         noise: crate::envs::demos::NOISE_LEVELS.to_vec(),
         seed: g.seed,
         workers: std::thread::available_parallelism().map_or(2, |n| n.get()),

@@ -1,0 +1,142 @@
+//! Scripted experts for the manipulation tasks, to make demonstrations without downloading
+//! robomimic's datasets.
+//!
+//! Each expert is a state machine decided from the current observation alone (and scene
+//! constants the worker sends once, [`crate::envs::reply::WorkerSpec::privileged`]), so it needs no
+//! memory and any state is a valid start: a perturbed episode recovers where it is. Actions are
+//! robomimic's OSC_POSE deltas (3 translation, 3 axis-angle, gripper; 1 = 5 cm or 0.5 rad) with
+//! Gaussian noise on the three translation actions (`noise`, in action units) to grade the
+//! demonstrations. Observations are the worker's robomimic low-dim keys in sorted order
+//! (`object`, `robot0_eef_pos`, `robot0_eef_quat` (x, y, z, w), `robot0_gripper_qpos`).
+//!
+//! | expert | task | file |
+//! |---|---|---|
+//! | [`LiftExpert`] | Lift | [`lift`] |
+//! | [`CanExpert`] | PickPlaceCan | [`can`] |
+//! | [`SquareExpert`] | NutAssemblySquare | [`square`] |
+//!
+//! Success rates per noise level are in `datasets/README.md`. May import `envs::rollout`,
+//! `envs::reply` and `envs::EnvKind` only.
+
+pub mod can;
+pub mod lift;
+pub mod square;
+
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+pub use can::CanExpert;
+pub use lift::LiftExpert;
+pub use square::SquareExpert;
+
+use super::reply::WorkerSpec;
+use super::rollout::Policy;
+use super::EnvKind;
+
+/// Proportional gain from a position error (metres) to an OSC_POSE action (1 = 5 cm): an
+/// error of 10 cm or more is a full step.
+pub(crate) const GAIN: f64 = 10.0;
+
+/// Gain from a yaw error (radians) to the z-rotation action (1 = 0.5 rad). The sign is
+/// OSC_POSE's as measured in the worker: a positive z-rotation action raises the yaw of
+/// `robot0_eef_quat` (see [`yaw`]).
+pub(crate) const YAW_GAIN: f64 = 3.0;
+
+/// `GAIN · e` clamped to an action.
+pub(crate) fn p(e: f64) -> f64 {
+    (GAIN * e).clamp(-1.0, 1.0)
+}
+
+/// The z-rotation action that turns a yaw error `err` (target − current, radians) away.
+pub(crate) fn turn(err: f64) -> f64 {
+    (YAW_GAIN * err).clamp(-1.0, 1.0)
+}
+
+/// Yaw (rotation about the world z axis) of an (x, y, z, w) quaternion.
+pub fn yaw(q: &[f64]) -> f64 {
+    let (x, y, z, w) = (q[0], q[1], q[2], q[3]);
+    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+}
+
+/// `a` wrapped into [−period/2, period/2).
+pub fn wrap(a: f64, period: f64) -> f64 {
+    (a + period / 2.0).rem_euclid(period) - period / 2.0
+}
+
+/// Writes `a` into `out` with N(0, noise²) added to the three translation actions.
+fn noisy(a: &[f64; 7], noise: f64, rng: &mut ChaCha8Rng, out: &mut [f64]) {
+    out.copy_from_slice(a);
+    if noise > 0.0 {
+        let n = Normal::new(0.0, noise).expect("finite noise");
+        for x in out.iter_mut().take(3) {
+            *x = (*x + n.sample(rng)).clamp(-1.0, 1.0);
+        }
+    }
+}
+
+/// A noiseless expert: the action for an observation.
+pub trait Expert: Send + Sync {
+    /// The noiseless action (7 OSC_POSE values) for `obs`.
+    fn action(&self, obs: &[f64]) -> [f64; 7];
+    /// The task's short name (`lift`, `can`, …).
+    fn task(&self) -> &'static str;
+}
+
+/// An [`Expert`] with Gaussian noise on its translation actions: a [`Policy`].
+pub struct Noisy<'a> {
+    /// The expert.
+    pub expert: &'a dyn Expert,
+    /// Standard deviation of the noise on the three translation actions.
+    pub noise: f64,
+}
+
+impl Policy for Noisy<'_> {
+    fn act(&self, obs: &[f64], rng: &mut ChaCha8Rng, out: &mut [f64]) {
+        noisy(&self.expert.action(obs), self.noise, rng, out);
+    }
+
+    fn name(&self) -> String {
+        format!("{}-expert-noise{}", self.expert.task(), self.noise)
+    }
+}
+
+/// The scripted expert of `env`, built from its worker's spec (observation width, scene
+/// constants), or why there is none.
+pub fn expert(env: EnvKind, spec: &WorkerSpec) -> Result<Box<dyn Expert>, String> {
+    let (want, e): (usize, Box<dyn Expert>) = match env {
+        EnvKind::Lift => (19, Box::new(LiftExpert)),
+        EnvKind::Can => (23, Box::new(CanExpert::new(spec)?)),
+        EnvKind::Square => (23, Box::new(SquareExpert::new(spec)?)),
+        other => {
+            return Err(format!(
+                "no scripted expert for {} yet (lift, can and square have one)",
+                other.d4rl_name()
+            ))
+        }
+    };
+    if spec.obs_dim() != want {
+        return Err(format!(
+            "the {} expert reads {want} observation values, the worker sends {}",
+            e.task(),
+            spec.obs_dim()
+        ));
+    }
+    Ok(e)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn yaw_and_wrap_match_hand_values() {
+        let h = 0.3f64;
+        assert!((yaw(&[0.0, 0.0, h.sin(), h.cos()]) - 0.6).abs() < 1e-12);
+        // 180° about x (the gripper pointing down) has no yaw.
+        assert!(yaw(&[1.0, 0.0, 0.0, 0.0]).abs() < 1e-12);
+        assert!((wrap(3.5, std::f64::consts::PI) - (3.5 - std::f64::consts::PI)).abs() < 1e-12);
+        assert!((wrap(-0.2, 1.0) + 0.2).abs() < 1e-12);
+        assert_eq!(turn(1.0), 1.0);
+        assert!((turn(-0.1) + 0.3).abs() < 1e-12);
+    }
+}
