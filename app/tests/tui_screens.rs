@@ -415,3 +415,18 @@ fn report_of_the_filtered_pairs() {
     let sub = PreferenceSet::load(&out.join("selection.prefs.json")).unwrap();
     assert_eq!(sub.pairs.len(), chosen.len());
 }
+
+#[test]
+fn observation_columns_are_labelled_by_their_robomimic_keys() {
+    let mut f = fixture();
+    let app = &mut f.app;
+    let mut st = store();
+    st.obs_keys = vec![("object".into(), 1), ("robot0_eef_pos".into(), 2)];
+    app.ws.store = Some(Arc::new(st));
+    key(app, KeyCode::Tab);
+    key(app, KeyCode::Enter);
+    assert!(app.pairs.detail);
+    let out = render(app, 140, 44);
+    assert!(out.contains("object[0]"), "{out}");
+    assert!(!out.contains("obs[ 0]"), "{out}");
+}

@@ -109,7 +109,13 @@ fn scripted_lift_demos_train_a_policy_that_is_evaluated_by_success() {
     );
     fails_with(
         &[
-            "datasets", "generate", "transport", "--kind", "scripted", "--out", "x.hdf5",
+            "datasets",
+            "generate",
+            "transport",
+            "--kind",
+            "scripted",
+            "--out",
+            "x.hdf5",
         ],
         "no scripted expert for transport",
     );

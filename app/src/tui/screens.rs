@@ -398,6 +398,15 @@ fn segment_series(ws: &Workspace, s: u32, obs: bool, dim: usize) -> Vec<f64> {
         .collect()
 }
 
+/// The label of an observation (`o`) or action column: by the file's robomimic key when it
+/// names its observation columns (`object[3]`, `r0_eef_pos[0]`), else `obs[ 3]` / `act[ 0]`.
+fn dim_name(ws: &Workspace, o: bool, d: usize) -> String {
+    match ws.store.as_ref() {
+        Some(st) if o && !st.obs_keys.is_empty() => st.obs_name(d),
+        _ => format!("{}[{d:>2}]", if o { "obs" } else { "act" }),
+    }
+}
+
 /// The two segments of `pair` side by side. Each line is one observation or action
 /// dimension as a sparkline, on a scale shared by both segments so they compare. `blind`
 /// (labelling) hides returns and posteriors so they cannot sway the vote and fills the
@@ -433,7 +442,12 @@ fn draw_segments(
         .collect();
     for (k, (area, s)) in [(left, p.a), (right, p.b)].into_iter().enumerate() {
         let seg = set.segments[s as usize];
-        let w = area.width.saturating_sub(11) as usize;
+        let label = dims
+            .iter()
+            .map(|&(o, d)| dim_name(ws, o, d).chars().count())
+            .max()
+            .unwrap_or(7);
+        let w = area.width.saturating_sub(label as u16 + 4) as usize;
         let mut lines = vec![];
         if blind {
             lines.push(Line::from(format!(
@@ -461,8 +475,9 @@ fn draw_segments(
                 continue;
             }
             let b = bounds(xs[0].iter().chain(&xs[1]).copied());
+            let name = dim_name(ws, o, d);
             lines.push(Line::from(vec![
-                Span::raw(format!("{}[{d:>2}] ", if o { "obs" } else { "act" })),
+                Span::raw(format!("{name:<label$} ")),
                 Span::styled(
                     series_spark(&xs[k], b[0], b[1], w),
                     Style::new().fg(COLORS[k]),
@@ -821,15 +836,17 @@ impl Component for Training {
                 Row::new(vec![
                     (i + 1).to_string(),
                     format!("{:.1} ± {:.1}", e.mean, e.std),
-                    e.normalised.map_or("—".into(), |x| format!("{x:.1}")),
+                    e.score().map_or("—".into(), |x| format!("{x:.1}")),
                 ])
             })
             .collect();
+        // Manipulation runs report success rates, as the paper's Table 1.
+        let heading = uapa_core::run::follow::score_heading(&run.evals);
         f.render_widget(
             titled(
                 rows,
                 &[6, 18, 10],
-                &["round", "return", "normalised"],
+                &["round", "return", heading],
                 format!(
                     " evaluations (BC reference {}) ",
                     run.inputs

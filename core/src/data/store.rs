@@ -155,6 +155,26 @@ impl TrajectoryStore {
         self.actions.cols
     }
 
+    /// The name of observation column `d`: `key[i]` by [`TrajectoryStore::obs_keys`] when
+    /// they cover the observation (robomimic's low-dim keys, `robot0_` shortened to `r0_`
+    /// so a label stays short), else `obs[d]`.
+    pub fn obs_name(&self, d: usize) -> String {
+        let covered: usize = self.obs_keys.iter().map(|k| k.1).sum();
+        if covered == self.obs_dim() {
+            let mut first = 0;
+            for (key, w) in &self.obs_keys {
+                if d < first + w {
+                    let short = key
+                        .strip_prefix("robot")
+                        .map_or(key.clone(), |rest| format!("r{rest}"));
+                    return format!("{short}[{}]", d - first);
+                }
+                first += w;
+            }
+        }
+        format!("obs[{d}]")
+    }
+
     /// A store from per-row columns (row-major matrices): observations, next observations,
     /// actions, rewards, terminal and time-out flags, simulator states; episodes are split
     /// at the flags ([`TrajectoryStore::episodes_from_flags`]).
@@ -390,5 +410,29 @@ mod tests {
         assert_eq!(s.locate(3), Some((1, 1)));
         assert_eq!(s.locate(4), None);
         assert!(s.check().is_ok());
+    }
+
+    #[test]
+    fn observation_columns_are_named_by_their_keys() {
+        let mut s = TrajectoryStore {
+            observations: Matrix::new(1, 5, vec![0.0; 5]).unwrap(),
+            ..Default::default()
+        };
+        assert_eq!(s.obs_name(3), "obs[3]");
+        s.obs_keys = vec![("object".into(), 3), ("robot0_eef_pos".into(), 2)];
+        let names: Vec<String> = (0..5).map(|d| s.obs_name(d)).collect();
+        assert_eq!(
+            names,
+            [
+                "object[0]",
+                "object[1]",
+                "object[2]",
+                "r0_eef_pos[0]",
+                "r0_eef_pos[1]"
+            ]
+        );
+        // Keys that do not cover the observation are not trusted.
+        s.obs_keys.pop();
+        assert_eq!(s.obs_name(4), "obs[4]");
     }
 }

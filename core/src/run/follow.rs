@@ -180,6 +180,26 @@ pub struct EvalSummary {
     /// D4RL-normalised score, when the env has reference scores.
     #[serde(default)]
     pub normalised: Option<f64>,
+    /// Success rate in [0, 1] (manipulation tasks).
+    #[serde(default)]
+    pub success: Option<f64>,
+}
+
+impl EvalSummary {
+    /// The score a results table shows: the success rate in % for a manipulation task (as
+    /// the paper's Table 1), else the D4RL-normalised score.
+    pub fn score(&self) -> Option<f64> {
+        self.success.map(|s| 100.0 * s).or(self.normalised)
+    }
+}
+
+/// The heading of [`EvalSummary::score`] for a run's evaluations.
+pub fn score_heading(evals: &[EvalSummary]) -> &'static str {
+    if evals.iter().any(|e| e.success.is_some()) {
+        "success %"
+    } else {
+        "normalised"
+    }
 }
 
 /// Evaluations of rounds 0, 1, … as far as they exist (stops at the first missing round).
@@ -271,6 +291,22 @@ mod tests {
             steps_per_s: 5.0,
             terms: [("mle".to_string(), 0.5)].into_iter().collect(),
         }
+    }
+
+    #[test]
+    fn manipulation_evaluations_show_success_rates() {
+        let loco: EvalSummary =
+            serde_json::from_str(r#"{"mean": 300, "std": 2, "normalised": 41.5}"#).unwrap();
+        let manip: EvalSummary = serde_json::from_str(
+            r#"{"mean": 1.5, "std": 0.5, "normalised": 35.0, "success": 0.35}"#,
+        )
+        .unwrap();
+        assert_eq!(
+            (loco.score(), score_heading(&[loco])),
+            (Some(41.5), "normalised")
+        );
+        assert_eq!(score_heading(&[loco, manip]), "success %");
+        assert!((manip.score().unwrap() - 35.0).abs() < 1e-12);
     }
 
     #[test]
