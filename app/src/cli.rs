@@ -516,6 +516,12 @@ pub struct LabelArgs {
     /// Noise model(s), comma-separated.
     #[arg(long, default_value = "reversal:0.2:0.5")]
     pub noise: String,
+    /// Who votes in a round: all-groups (every group on every pair in every round) or
+    /// group-per-round (round n by group n alone, one label per pair per round: the paper's
+    /// Def. 3.1). The pairs depend on the seed only, so `--noise none` with the same seed
+    /// gives the noise-free labels of any set.
+    #[arg(long, default_value = "all-groups", value_parser = ["all-groups", "group-per-round"])]
+    pub scheme: String,
     /// Seed.
     #[arg(long, default_value_t = 42)]
     pub seed: u64,

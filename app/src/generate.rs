@@ -271,6 +271,7 @@ pub fn label(a: LabelArgs) -> Result<()> {
         pairs: a.pairs,
         segment_len: a.segment_len,
         noise,
+        scheme: annotators::Scheme::parse(&a.scheme).map_err(|e| anyhow!(e))?,
         seed: a.seed,
     };
     let rec = crate::record::open(&a.record, "uapa label")?;
@@ -282,11 +283,15 @@ pub fn label(a: LabelArgs) -> Result<()> {
     }
     let votes: u64 = stats.votes.iter().flatten().sum();
     let against: u64 = stats.against_truth.iter().flatten().sum();
+    // group-per-round: one group a round, so the groups do not multiply the votes.
+    let who = match spec.scheme {
+        annotators::Scheme::AllGroups => format!("{} groups", a.groups),
+        annotators::Scheme::GroupPerRound => format!("1 of {} groups", a.groups),
+    };
     outln!(
-        "{}: {} pairs, {} groups × {} rounds × {} voters = {} votes; {:.1} % against the noise-free label",
+        "{}: {} pairs, {who} × {} rounds × {} voters = {} votes; {:.1} % against the noise-free label",
         a.out.display(),
         set.pairs.len(),
-        a.groups,
         a.rounds,
         a.voters,
         votes,

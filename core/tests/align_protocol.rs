@@ -25,6 +25,7 @@ fn fixture() -> (TrajectoryStore, PreferenceSet) {
         pairs: 120,
         segment_len: 24,
         noise: vec![Noise::None],
+        scheme: Default::default(),
         seed: 1,
     };
     let (set, _) = label(&g_store, &ls).unwrap();
@@ -167,6 +168,7 @@ fn divergence_is_a_named_error() {
         pairs: 40,
         segment_len: 16,
         noise: vec![Noise::None],
+        scheme: Default::default(),
         seed: 1,
     };
     let (set, _) = label(&store, &ls).unwrap();

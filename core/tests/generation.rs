@@ -10,7 +10,7 @@ use uapa_core::envs::datasets::{generate, Budget, DatasetKind, GenerateSpec, Pol
 use uapa_core::envs::rollout::{collect, CollectSpec, RandomPolicy};
 use uapa_core::envs::{EnvKind, LocomotionConfig};
 use uapa_core::io::d4rl;
-use uapa_core::labels::annotators::{label, LabelSpec, Noise};
+use uapa_core::labels::annotators::{label, LabelSpec, Noise, Scheme};
 
 fn committed(env: &str) -> PolicySet {
     let p =
@@ -236,10 +236,87 @@ fn labelled(
         pairs,
         segment_len: 20,
         noise: vec![Noise::parse(noise).unwrap()],
+        scheme: Scheme::AllGroups,
         seed: 42,
     };
     let (set, stats) = label(&g.store, &spec).unwrap();
     (set, stats, g.store)
+}
+
+/// Per round, the share of pairs whose round label (`align::data::round_pairs`, the label the
+/// losses read) is strictly on the wrong side of ½ (a wrong majority; ½ is no majority),
+/// against the segments' true returns.
+fn round_label_flips(
+    set: &uapa_core::PreferenceSet,
+    store: &TrajectoryStore,
+    round: u16,
+) -> (f64, usize) {
+    let r = store.rewards.as_ref().unwrap();
+    let ret = |s: uapa_core::data::prefs::Segment| {
+        r[s.start as usize..(s.start + s.len as u64) as usize]
+            .iter()
+            .map(|&x| x as f64)
+            .sum::<f64>()
+    };
+    let (mut wrong, mut n) = (0usize, 0usize);
+    for (pair, y) in uapa_core::align::data::round_pairs(set, round, Default::default()) {
+        let (a, b) = set.pair_segments(pair);
+        if ret(a) == ret(b) {
+            continue;
+        }
+        n += 1;
+        if (ret(a) > ret(b) && y < 0.5) || (ret(a) < ret(b) && y > 0.5) {
+            wrong += 1;
+        }
+    }
+    (wrong as f64 / n as f64, n)
+}
+
+#[test]
+fn group_per_round_gives_one_label_per_pair_per_round_at_the_papers_flip_rate() {
+    let g = quick(EnvKind::Hopper, DatasetKind::MediumReplay, 6000, 4);
+    let spec = |scheme, noise: &str| LabelSpec {
+        groups: 4,
+        rounds: 4,
+        voters: 1,
+        pairs: 800,
+        segment_len: 20,
+        noise: vec![Noise::parse(noise).unwrap()],
+        scheme,
+        seed: 42,
+    };
+    let (set, stats) = label(&g.store, &spec(Scheme::GroupPerRound, "reversal:0.2:0.5")).unwrap();
+    // Def. 3.1: round n is labelled by group n alone, one vote per pair.
+    for round in 0..4 {
+        for grp in 0..4 {
+            let want = if grp == round { 800 } else { 0 };
+            assert_eq!(
+                stats.votes[grp][round], want,
+                "group {grp} in round {round}"
+            );
+        }
+        let (flips, n) = round_label_flips(&set, &g.store, round as u16);
+        let sd = (0.1f64 * 0.9 / n as f64).sqrt();
+        assert!(
+            (flips - 0.1).abs() < 4.0 * sd,
+            "round {round}: flip rate {flips} over {n} pairs (sd {sd})"
+        );
+    }
+    assert_eq!(set.metadata["annotators/scheme"], "group-per-round");
+    // All groups voting: a round's label is a 4-vote mean whose majority is wrong only when
+    // 3 or 4 of the votes are: 4·0.1³·0.9 + 0.1⁴ ≈ 0.37 % (800 pairs: ~3).
+    let (all, _) = label(&g.store, &spec(Scheme::AllGroups, "reversal:0.2:0.5")).unwrap();
+    let (flips, _) = round_label_flips(&all, &g.store, 0);
+    assert!(flips < 0.015, "all-groups round label flip rate {flips}");
+    // The same seed draws the same pairs whatever the noise: `none` is the noise-free set.
+    let (clean, _) = label(&g.store, &spec(Scheme::GroupPerRound, "none")).unwrap();
+    assert_eq!(clean.segments, set.segments);
+    assert_eq!(clean.pairs, set.pairs);
+    assert_eq!(round_label_flips(&clean, &g.store, 2).0, 0.0);
+    assert_eq!(Scheme::parse("group-per-round"), Ok(Scheme::GroupPerRound));
+    assert!(Scheme::parse("every-group")
+        .unwrap_err()
+        .contains("all-groups or group-per-round"));
 }
 
 /// Share of decisive votes that go against the segments' true returns, recomputed from the

@@ -386,6 +386,33 @@ fn generate_label_diagnose_pipeline() {
     let agree = |g: usize| v["groups"][g]["agreement"].as_f64().unwrap();
     assert!(agree(0) > agree(1), "{} vs {}", agree(0), agree(1));
 
+    // The paper's Def. 3.1: round n by group n alone.
+    let gpr = dir.path().join("gpr.json");
+    let o = run(&[
+        "label",
+        ds.to_str().unwrap(),
+        "--groups",
+        "3",
+        "--rounds",
+        "2",
+        "--pairs",
+        "100",
+        "--segment-len",
+        "20",
+        "--scheme",
+        "group-per-round",
+        "-o",
+        gpr.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("100 pairs, 1 of 3 groups × 2 rounds × 3 voters = 600 votes"),
+        "{}",
+        text(&o.stdout)
+    );
+    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(&gpr).unwrap()).unwrap();
+    assert_eq!(s["metadata"]["annotators/scheme"], "group-per-round");
+
     let o = run(&["datasets", "generate", "walker", "--out", "x.hdf5"]);
     assert_eq!(o.status.code(), Some(1));
     assert!(text(&o.stderr).contains("unknown environment \"walker\""));

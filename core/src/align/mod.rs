@@ -24,6 +24,12 @@
 //!   the paper).
 //! - **Votes and ties enter as soft labels**: y = share of the round's votes for the first
 //!   segment, ties counting ½ for each (`ties = "half"`) or left out (`"drop"`).
+//! - **Who labels a round** (issue 21, difference 1). Def. 3.1 has round n labelled by one
+//!   group: `label.scheme = "group-per-round"` (`uapa label --scheme`), one label per pair
+//!   per round, ~10 % of them wrong under `reversal:0.2:0.5`, and the paper presets' choice.
+//!   The default `"all-groups"` has every group vote in every round, so y averages 4 groups'
+//!   votes and its majority is almost never wrong (the prior then has little disagreement to
+//!   model). Tested in `core/tests/generation.rs`.
 //! - **The reference** is BC on the whole dataset (the preference segments are a subset of
 //!   it); Algorithm 1 says BC on D_pref.
 //! - **Baselines.** Diffusion-DPO uses the per-window mean of the error differences,

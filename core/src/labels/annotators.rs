@@ -1,9 +1,14 @@
 //! Scripted annotator groups: the paper's iterative labelling protocol (§5, App. D.4) on a
 //! dataset with ground-truth rewards, with noise models whose settings are known.
 //!
-//! Segments of `segment_len` rows are drawn inside episodes; `pairs` pairs are drawn once.
-//! In every round every group's `voters` each vote on every pair, from the segments'
-//! ground-truth returns distorted by the group's noise model:
+//! Segments of `segment_len` rows are drawn inside episodes; `pairs` pairs are drawn once
+//! (from the seed alone: the same seed gives the same pairs whatever the noise model, so
+//! `none` gives the noise-free labels of any noisy set). Who votes in a round is the
+//! [`Scheme`]: the paper's Def. 3.1 has round n labelled by *one* group (`group-per-round`:
+//! group n mod groups); `all-groups` (uapa's first default) has every group vote in every
+//! round, which averages a round's labels over the groups. Each voting group's `voters` each
+//! vote on every pair, from the segments' ground-truth returns distorted by the group's
+//! noise model:
 //!
 //! | noise | a voter's vote |
 //! |---|---|
@@ -116,6 +121,54 @@ impl Noise {
     }
 }
 
+/// Which groups vote in a round.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Scheme {
+    /// Every group votes on every pair in every round (a round's label is a mean over the
+    /// groups: with `reversal:0.2:0.5` and 4 groups its majority is wrong ~0.4 % of the time).
+    #[default]
+    AllGroups,
+    /// Round n is labelled by group n mod groups alone: one label per pair per round, as the
+    /// paper's Def. 3.1 (with `reversal:0.2:0.5`, ~10 % of a round's labels are wrong).
+    GroupPerRound,
+}
+
+impl Scheme {
+    /// Parses `all-groups` or `group-per-round`.
+    pub fn parse(s: &str) -> Result<Scheme, String> {
+        match s {
+            "all-groups" => Ok(Scheme::AllGroups),
+            "group-per-round" => Ok(Scheme::GroupPerRound),
+            other => Err(format!(
+                "unknown labelling scheme {other:?}; use all-groups or group-per-round"
+            )),
+        }
+    }
+
+    /// Whether this is the default, [`Scheme::AllGroups`] (left out of cache keys and
+    /// configs, so runs made before the option keep their keys).
+    pub fn is_all_groups(&self) -> bool {
+        *self == Scheme::AllGroups
+    }
+
+    /// Whether group `g` of `groups` votes in `round`.
+    pub fn votes(&self, g: usize, groups: usize, round: usize) -> bool {
+        match self {
+            Scheme::AllGroups => true,
+            Scheme::GroupPerRound => g == round % groups.max(1),
+        }
+    }
+
+    /// The name `parse` reads.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Scheme::AllGroups => "all-groups",
+            Scheme::GroupPerRound => "group-per-round",
+        }
+    }
+}
+
 /// What to label.
 #[derive(Debug, Clone)]
 pub struct LabelSpec {
@@ -131,6 +184,8 @@ pub struct LabelSpec {
     pub segment_len: usize,
     /// One noise model for all groups, or one per group.
     pub noise: Vec<Noise>,
+    /// Which groups vote in a round.
+    pub scheme: Scheme,
     /// Seed.
     pub seed: u64,
 }
@@ -262,6 +317,8 @@ pub fn label(
         .insert("annotators/seed".into(), spec.seed.to_string());
     set.metadata
         .insert("annotators/voters".into(), spec.voters.to_string());
+    set.metadata
+        .insert("annotators/scheme".into(), spec.scheme.name().into());
     let mut stats = LabelStats {
         votes: vec![vec![0; spec.rounds]; spec.groups],
         against_truth: vec![vec![0; spec.rounds]; spec.groups],
@@ -269,6 +326,9 @@ pub fn label(
     };
     for round in 0..spec.rounds {
         for (g, n) in noise.iter().enumerate() {
+            if !spec.scheme.votes(g, spec.groups, round) {
+                continue;
+            }
             // Per-(round, group) stream, so adding a group does not change the others.
             let mut r = ChaCha8Rng::seed_from_u64(
                 spec.seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(1 + (round * 1000 + g) as u64)),

@@ -57,6 +57,7 @@ pub(super) fn preferences_of(
         pairs: l.pairs,
         segment_len: l.segment_len,
         noise,
+        scheme: l.scheme,
         seed: l.seed,
     };
     let (set, _) = label(store, &spec)?;

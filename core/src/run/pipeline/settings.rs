@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use super::events::PipelineError;
 use crate::align::method::AlignConfig;
 use crate::envs::EnvKind;
+use crate::labels::annotators::Scheme;
 use crate::policy::config::BcConfig;
 
 /// Where the data comes from.
@@ -80,6 +81,10 @@ pub struct LabelSettings {
     pub segment_len: usize,
     /// Noise model(s), comma-separated (e.g. `reversal:0.2:0.5`).
     pub noise: String,
+    /// Who votes in a round (`all-groups`, `group-per-round`: the paper's Def. 3.1). Left out
+    /// of the labels' cache key when `all-groups`, so earlier runs keep theirs.
+    #[serde(skip_serializing_if = "Scheme::is_all_groups")]
+    pub scheme: Scheme,
     /// Seed.
     pub seed: u64,
 }
@@ -93,6 +98,7 @@ impl Default for LabelSettings {
             pairs: 500,
             segment_len: 64,
             noise: "reversal:0.2:0.5".into(),
+            scheme: Scheme::AllGroups,
             seed: 42,
         }
     }
