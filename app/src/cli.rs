@@ -522,6 +522,11 @@ pub struct LabelArgs {
     /// gives the noise-free labels of any set.
     #[arg(long, default_value = "all-groups", value_parser = ["all-groups", "group-per-round"])]
     pub scheme: String,
+    /// What a pair compares: segment (two random --segment-len windows inside episodes) or
+    /// trajectory (two whole episodes by return, the paper's App. D.4, e.g. on the
+    /// reference's rollouts; each episode then keeps one prior over all its pairs).
+    #[arg(long, default_value = "segment", value_parser = ["segment", "trajectory"])]
+    pub unit: String,
     /// Seed.
     #[arg(long, default_value_t = 42)]
     pub seed: u64,

@@ -272,6 +272,7 @@ pub fn label(a: LabelArgs) -> Result<()> {
         segment_len: a.segment_len,
         noise,
         scheme: annotators::Scheme::parse(&a.scheme).map_err(|e| anyhow!(e))?,
+        unit: annotators::Unit::parse(&a.unit).map_err(|e| anyhow!(e))?,
         seed: a.seed,
     };
     let rec = crate::record::open(&a.record, "uapa label")?;

@@ -26,6 +26,7 @@ fn fixture() -> (TrajectoryStore, PreferenceSet) {
         segment_len: 24,
         noise: vec![Noise::None],
         scheme: Default::default(),
+        unit: Default::default(),
         seed: 1,
     };
     let (set, _) = label(&g_store, &ls).unwrap();
@@ -169,6 +170,7 @@ fn divergence_is_a_named_error() {
         segment_len: 16,
         noise: vec![Noise::None],
         scheme: Default::default(),
+        unit: Default::default(),
         seed: 1,
     };
     let (set, _) = label(&store, &ls).unwrap();

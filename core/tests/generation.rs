@@ -10,7 +10,7 @@ use uapa_core::envs::datasets::{generate, Budget, DatasetKind, GenerateSpec, Pol
 use uapa_core::envs::rollout::{collect, CollectSpec, RandomPolicy};
 use uapa_core::envs::{EnvKind, LocomotionConfig};
 use uapa_core::io::d4rl;
-use uapa_core::labels::annotators::{label, LabelSpec, Noise, Scheme};
+use uapa_core::labels::annotators::{label, LabelError, LabelSpec, Noise, Scheme, Unit};
 
 fn committed(env: &str) -> PolicySet {
     let p =
@@ -237,6 +237,7 @@ fn labelled(
         segment_len: 20,
         noise: vec![Noise::parse(noise).unwrap()],
         scheme: Scheme::AllGroups,
+        unit: Unit::Segment,
         seed: 42,
     };
     let (set, stats) = label(&g.store, &spec).unwrap();
@@ -283,6 +284,7 @@ fn group_per_round_gives_one_label_per_pair_per_round_at_the_papers_flip_rate() 
         segment_len: 20,
         noise: vec![Noise::parse(noise).unwrap()],
         scheme,
+        unit: Unit::Segment,
         seed: 42,
     };
     let (set, stats) = label(&g.store, &spec(Scheme::GroupPerRound, "reversal:0.2:0.5")).unwrap();
@@ -471,4 +473,59 @@ fn hopper_skeleton_and_pose_follow_the_model() {
             assert!((got[d] - want[d]).abs() < 1e-9, "{got:?} vs {want:?}");
         }
     }
+}
+
+#[test]
+fn trajectory_pairs_compare_whole_episodes_that_recur_across_pairs() {
+    let g = quick(EnvKind::Hopper, DatasetKind::MediumReplay, 6000, 4);
+    let eps: Vec<_> = g.store.episodes.iter().filter(|e| e.len >= 2).collect();
+    let k = eps.len();
+    let pairs = k.min(60);
+    let spec = LabelSpec {
+        groups: 2,
+        rounds: 2,
+        voters: 1,
+        pairs,
+        segment_len: 20,
+        noise: vec![Noise::None],
+        scheme: Scheme::GroupPerRound,
+        unit: Unit::Trajectory,
+        seed: 7,
+    };
+    let (set, _) = label(&g.store, &spec).unwrap();
+    // Every segment is a whole episode.
+    for s in &set.segments {
+        assert!(
+            eps.iter()
+                .any(|e| e.start as u64 == s.start && e.len as u32 == s.len),
+            "{s:?} is not an episode"
+        );
+    }
+    // Pairs are distinct, and episodes recur: fewer segments than pair sides.
+    let mut distinct: Vec<(u32, u32)> = set
+        .pairs
+        .iter()
+        .map(|p| (p.a.min(p.b), p.a.max(p.b)))
+        .collect();
+    distinct.sort();
+    distinct.dedup();
+    assert_eq!(distinct.len(), set.pairs.len());
+    assert!(
+        set.segments.len() < 2 * set.pairs.len(),
+        "{} segments for {} pairs",
+        set.segments.len(),
+        set.pairs.len()
+    );
+    assert_eq!(set.metadata["annotators/unit"], "trajectory");
+    // Noise-free votes follow the episode returns.
+    assert_eq!(round_label_flips(&set, &g.store, 0).0, 0.0);
+    // Asking for more distinct pairs than the episodes give is a clear error.
+    let too_many = LabelSpec {
+        pairs: k * (k - 1) / 2 + 1,
+        ..spec
+    };
+    assert!(matches!(
+        label(&g.store, &too_many),
+        Err(LabelError::TooFewTrajectories { .. })
+    ));
 }

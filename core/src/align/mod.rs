@@ -30,6 +30,12 @@
 //!   The default `"all-groups"` has every group vote in every round, so y averages 4 groups'
 //!   votes and its majority is almost never wrong (the prior then has little disagreement to
 //!   model). Tested in `core/tests/generation.rs`.
+//! - **What a prior is about** (issue 21, difference 2). App. D.4 pairs whole rollouts, so a
+//!   trajectory's Beta prior aggregates its wins over all its comparisons: `label.unit =
+//!   "trajectory"` (`uapa label --unit`) makes each episode one segment of the set, in ~2·pairs
+//!   / episodes pairs, cut into windows at the stride by the loss. The default `"segment"`
+//!   draws two random windows per pair, so ~99 % of segments sit in one pair and a prior only
+//!   repeats its own pair's votes. Tested in `core/tests/generation.rs`.
 //! - **The reference** is BC on the whole dataset (the preference segments are a subset of
 //!   it); Algorithm 1 says BC on D_pref.
 //! - **Baselines.** Diffusion-DPO uses the per-window mean of the error differences,

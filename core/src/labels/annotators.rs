@@ -1,8 +1,9 @@
 //! Scripted annotator groups: the paper's iterative labelling protocol (§5, App. D.4) on a
 //! dataset with ground-truth rewards, with noise models whose settings are known.
 //!
-//! Segments of `segment_len` rows are drawn inside episodes; `pairs` pairs are drawn once
-//! (from the seed alone: the same seed gives the same pairs whatever the noise model, so
+//! A pair compares two segments of `segment_len` rows drawn inside episodes, or two whole
+//! episodes ([`Unit`]; `trajectory` is the paper's App. D.4, where each episode keeps one prior
+//! over all its pairs); `pairs` pairs are drawn once (from the seed alone: the same seed gives the same pairs whatever the noise model, so
 //! `none` gives the noise-free labels of any noisy set). Who votes in a round is the
 //! [`Scheme`]: the paper's Def. 3.1 has round n labelled by *one* group (`group-per-round`:
 //! group n mod groups); `all-groups` (uapa's first default) has every group vote in every
@@ -169,6 +170,38 @@ impl Scheme {
     }
 }
 
+/// What a pair compares.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Unit {
+    /// Two random segments of `segment_len` rows inside episodes (uapa's first default: most
+    /// segments appear in one pair, so a segment's prior only repeats its pair's votes).
+    #[default]
+    Segment,
+    /// Two whole episodes, compared by return (the paper's App. D.4 on the reference's
+    /// rollouts); the loss cuts each into windows at the stride, and each episode keeps one
+    /// prior over all its pairs. `segment_len` is unused.
+    Trajectory,
+}
+
+impl Unit {
+    /// Parses `segment` or `trajectory`.
+    pub fn parse(s: &str) -> Result<Unit, String> {
+        match s {
+            "segment" => Ok(Unit::Segment),
+            "trajectory" => Ok(Unit::Trajectory),
+            other => Err(format!(
+                "unknown label unit {other:?}; use segment or trajectory"
+            )),
+        }
+    }
+
+    /// Whether this is the default, [`Unit::Segment`] (left out of cache keys and configs).
+    pub fn is_segment(&self) -> bool {
+        *self == Unit::Segment
+    }
+}
+
 /// What to label.
 #[derive(Debug, Clone)]
 pub struct LabelSpec {
@@ -186,6 +219,8 @@ pub struct LabelSpec {
     pub noise: Vec<Noise>,
     /// Which groups vote in a round.
     pub scheme: Scheme,
+    /// What a pair compares: random segments or whole episodes.
+    pub unit: Unit,
     /// Seed.
     pub seed: u64,
 }
@@ -216,6 +251,114 @@ pub enum LabelError {
     /// Bad counts.
     #[error("groups, rounds, voters and pairs must all be at least 1")]
     Empty,
+    /// Trajectory pairs: fewer distinct pairs than asked.
+    #[error("{pairs} trajectory pairs asked, but {episodes} episodes give at most {most} distinct pairs: ask fewer pairs or give more episodes (rollouts)")]
+    TooFewTrajectories {
+        /// Episodes of 2 or more rows.
+        episodes: usize,
+        /// Pairs asked.
+        pairs: usize,
+        /// Distinct pairs they give.
+        most: usize,
+    },
+}
+
+/// One pair: (start, length) of each side.
+type PairRows = [(usize, usize); 2];
+
+/// `n` pairs of distinct random segments of `l` rows inside episodes.
+fn segment_pairs(
+    store: &TrajectoryStore,
+    l: usize,
+    n: usize,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<PairRows>, LabelError> {
+    let eligible: Vec<(usize, usize)> = store
+        .episodes
+        .iter()
+        .filter(|e| e.len >= l)
+        .map(|e| (e.start, e.len - l + 1))
+        .collect();
+    let total: usize = eligible.iter().map(|e| e.1).sum();
+    if total == 0 {
+        return Err(LabelError::TooShort(l));
+    }
+    let draw_start = |rng: &mut ChaCha8Rng| {
+        let mut k = rng.random_range(0..total);
+        for &(s, m) in &eligible {
+            if k < m {
+                return s + k;
+            }
+            k -= m;
+        }
+        unreachable!("k < total")
+    };
+    Ok((0..n)
+        .map(|_| {
+            let a = draw_start(rng);
+            let mut b = draw_start(rng);
+            while b == a && total > 1 {
+                b = draw_start(rng);
+            }
+            [(a, l), (b, l)]
+        })
+        .collect())
+}
+
+/// `n` distinct pairs of whole episodes (App. D.4: 500 pairs of 560 rollouts), in random
+/// order and orientation: each episode takes part in about 2n / episodes pairs, so its prior
+/// aggregates its wins over all of them.
+fn trajectory_pairs(
+    store: &TrajectoryStore,
+    n: usize,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<PairRows>, LabelError> {
+    let eps: Vec<(usize, usize)> = store
+        .episodes
+        .iter()
+        .filter(|e| e.len >= 2)
+        .map(|e| (e.start, e.len))
+        .collect();
+    let k = eps.len();
+    let most = k * k.saturating_sub(1) / 2;
+    if n > most {
+        return Err(LabelError::TooFewTrajectories {
+            episodes: k,
+            pairs: n,
+            most,
+        });
+    }
+    let mut chosen: Vec<(usize, usize)> = Vec::with_capacity(n);
+    if most <= 4 * n.max(1024) {
+        // Few candidates: shuffle them all and take the first n.
+        let mut all: Vec<(usize, usize)> = (0..k)
+            .flat_map(|i| (i + 1..k).map(move |j| (i, j)))
+            .collect();
+        for i in 0..n {
+            let j = rng.random_range(i..all.len());
+            all.swap(i, j);
+        }
+        all.truncate(n);
+        chosen = all;
+    } else {
+        let mut seen = std::collections::BTreeSet::new();
+        while chosen.len() < n {
+            let (i, j) = (rng.random_range(0..k), rng.random_range(0..k));
+            if i != j && seen.insert((i.min(j), i.max(j))) {
+                chosen.push((i, j));
+            }
+        }
+    }
+    Ok(chosen
+        .into_iter()
+        .map(|(i, j)| {
+            if rng.random::<bool>() {
+                [eps[i], eps[j]]
+            } else {
+                [eps[j], eps[i]]
+            }
+        })
+        .collect())
 }
 
 fn sigmoid(x: f64) -> f64 {
@@ -242,41 +385,15 @@ pub fn label(
         n => return Err(LabelError::NoiseCount(n, spec.groups)),
     };
     let l = spec.segment_len;
-    let eligible: Vec<(usize, usize)> = store
-        .episodes
-        .iter()
-        .filter(|e| e.len >= l)
-        .map(|e| (e.start, e.len - l + 1))
-        .collect();
-    let total: usize = eligible.iter().map(|e| e.1).sum();
-    if total == 0 {
-        return Err(LabelError::TooShort(l));
-    }
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
-    let draw_start = |rng: &mut ChaCha8Rng| {
-        let mut k = rng.random_range(0..total);
-        for &(s, n) in &eligible {
-            if k < n {
-                return s + k;
-            }
-            k -= n;
-        }
-        unreachable!("k < total")
+    let pairs = match spec.unit {
+        Unit::Segment => segment_pairs(store, l, spec.pairs, &mut rng)?,
+        Unit::Trajectory => trajectory_pairs(store, spec.pairs, &mut rng)?,
     };
-    let pairs: Vec<(usize, usize)> = (0..spec.pairs)
-        .map(|_| {
-            let a = draw_start(&mut rng);
-            let mut b = draw_start(&mut rng);
-            while b == a && total > 1 {
-                b = draw_start(&mut rng);
-            }
-            (a, b)
-        })
-        .collect();
-    let seg_ret = |s: usize| rewards[s..s + l].iter().map(|&r| r as f64).sum::<f64>();
+    let seg_ret = |(s, n): (usize, usize)| rewards[s..s + n].iter().map(|&r| r as f64).sum::<f64>();
     let rets: Vec<(f64, f64)> = pairs
         .iter()
-        .map(|&(a, b)| (seg_ret(a), seg_ret(b)))
+        .map(|&[a, b]| (seg_ret(a), seg_ret(b)))
         .collect();
     let gaps: Vec<f64> = rets.iter().map(|(a, b)| a - b).collect();
     let gap_sd = {
@@ -312,7 +429,12 @@ pub fn label(
         })
         .expect("distinct names");
     }
-    set.metadata.insert("segment_len".into(), l.to_string());
+    match spec.unit {
+        Unit::Segment => set.metadata.insert("segment_len".into(), l.to_string()),
+        Unit::Trajectory => set
+            .metadata
+            .insert("annotators/unit".into(), "trajectory".into()),
+    };
     set.metadata
         .insert("annotators/seed".into(), spec.seed.to_string());
     set.metadata
@@ -353,19 +475,14 @@ pub fn label(
                 }
                 _ => f64::NEG_INFINITY,
             };
-            for (p, &(a, b)) in pairs.iter().enumerate() {
+            for (p, &[a, b]) in pairs.iter().enumerate() {
                 let (ra, rb) = rets[p];
                 let t = truth(ra, rb);
-                let (sa, sb) = (
-                    Segment {
-                        start: a as u64,
-                        len: l as u32,
-                    },
-                    Segment {
-                        start: b as u64,
-                        len: l as u32,
-                    },
-                );
+                let seg = |(start, len): (usize, usize)| Segment {
+                    start: start as u64,
+                    len: len as u32,
+                };
+                let (sa, sb) = (seg(a), seg(b));
                 if ra < skip_below && rb < skip_below {
                     stats.skipped[g][round] += spec.voters as u64;
                     continue;
@@ -388,11 +505,11 @@ pub fn label(
                             }
                         }
                         Noise::Myopic { .. } => {
-                            let disc = |s: usize| {
-                                rewards[s..s + l]
+                            let disc = |(s, n): (usize, usize)| {
+                                rewards[s..s + n]
                                     .iter()
                                     .enumerate()
-                                    .map(|(i, &x)| gamma.powi((l - 1 - i) as i32) * x as f64)
+                                    .map(|(i, &x)| gamma.powi((n - 1 - i) as i32) * x as f64)
                                     .sum::<f64>()
                             };
                             truth(disc(a), disc(b))

@@ -58,6 +58,7 @@ pub(super) fn preferences_of(
         segment_len: l.segment_len,
         noise,
         scheme: l.scheme,
+        unit: l.unit,
         seed: l.seed,
     };
     let (set, _) = label(store, &spec)?;

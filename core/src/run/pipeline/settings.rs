@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use super::events::PipelineError;
 use crate::align::method::AlignConfig;
 use crate::envs::EnvKind;
-use crate::labels::annotators::Scheme;
+use crate::labels::annotators::{Scheme, Unit};
 use crate::policy::config::BcConfig;
 
 /// Where the data comes from.
@@ -85,6 +85,10 @@ pub struct LabelSettings {
     /// of the labels' cache key when `all-groups`, so earlier runs keep theirs.
     #[serde(skip_serializing_if = "Scheme::is_all_groups")]
     pub scheme: Scheme,
+    /// What a pair compares (`segment`, `trajectory`: whole episodes, the paper's App. D.4);
+    /// left out of the cache key when `segment`.
+    #[serde(skip_serializing_if = "Unit::is_segment")]
+    pub unit: Unit,
     /// Seed.
     pub seed: u64,
 }
@@ -99,6 +103,7 @@ impl Default for LabelSettings {
             segment_len: 64,
             noise: "reversal:0.2:0.5".into(),
             scheme: Scheme::AllGroups,
+            unit: Unit::Segment,
             seed: 42,
         }
     }
