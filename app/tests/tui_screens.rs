@@ -130,6 +130,19 @@ fn run_dir(dir: &Path) {
                 ("prior".to_string(), -0.2 - 0.004 * x),
             ]
             .into_iter()
+            // The instruments' gradient norms, measured on some steps only.
+            .chain(
+                (step % 25 == 0)
+                    .then(|| {
+                        [
+                            ("grad_norm_mle".to_string(), 0.5 + 0.01 * x),
+                            ("grad_norm_prior".to_string(), 6.0),
+                            ("grad_norm_bc".to_string(), 0.0),
+                        ]
+                    })
+                    .into_iter()
+                    .flatten(),
+            )
             .collect(),
         })
         .unwrap();

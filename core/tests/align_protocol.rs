@@ -112,6 +112,56 @@ fn alignment_starts_at_zero_advantage_fits_votes_and_is_deterministic() {
 }
 
 #[test]
+fn gradient_norms_of_each_term_are_measured_without_changing_the_step() {
+    let (store, set) = fixture();
+    let bc = BcConfig::new()
+        .with_steps(60)
+        .with_warmup(6)
+        .with_hidden(32);
+    let pol = train_bc(&store, &bc, |_, _| {});
+    let data = SegmentWindows::build(&set, &store, &pol.obs_norm, &pol.act_norm, 8, 2, 4).unwrap();
+    let cfg = quick().with_method(Method::DiffUapa).with_bc_weight(0.5);
+    let priors: Vec<(f64, f64)> = (0..data.segments)
+        .map(|s| (1.0 + (s % 5) as f64, 2.0))
+        .collect();
+    let pairs: Vec<(usize, usize, f32)> = set
+        .pairs
+        .iter()
+        .map(|p| (p.a as usize, p.b as usize, 1.0))
+        .collect();
+    let make = |every: usize| {
+        let mut al = Aligner::new(Reference::Diffusion(pol.clone()), data.clone(), cfg.clone());
+        al.set_priors(&priors);
+        al.grad_norms_every = every;
+        al
+    };
+    let (mut measured, mut plain) = (make(1), make(0));
+    for step in 0..3 {
+        let a = measured.train_step(&pairs).unwrap();
+        let b = plain.train_step(&pairs).unwrap();
+        // The replays leave θ, the optimiser and Ā as they were: the same losses follow.
+        assert_eq!(a.total, b.total, "step {step}");
+        assert_eq!(a.abar, b.abar, "step {step}");
+        assert!(b.grad_norms.is_none());
+        let g = a.grad_norms.expect("measured every step");
+        assert!(
+            g.mle > 0.0 && g.prior > 0.0 && g.bc > 0.0,
+            "step {step}: {g:?}"
+        );
+        assert!(g.prior_over_mle().is_finite());
+    }
+    // A method without a prior or BC term has zero norms for them.
+    let mut cpl = Aligner::new(
+        Reference::Diffusion(pol.clone()),
+        data.clone(),
+        quick().with_method(Method::DiffCpl),
+    );
+    cpl.grad_norms_every = 1;
+    let g = cpl.train_step(&pairs).unwrap().grad_norms.unwrap();
+    assert!(g.mle > 0.0 && g.prior == 0.0 && g.bc == 0.0, "{g:?}");
+}
+
+#[test]
 fn every_method_and_prior_runs_one_round() {
     let (store, set) = fixture();
     let bc = BcConfig::new()

@@ -785,7 +785,26 @@ impl Component for Training {
                     .data(p)
             })
             .collect();
-        line_chart(f, loss, " loss terms per step ", data, xb, yb, "step");
+        // The latest measured gradient norms on θ (issue 21's instruments): which term
+        // drives the update.
+        let title = match run
+            .metrics
+            .iter()
+            .rev()
+            .find(|m| m.terms.contains_key("grad_norm_mle"))
+        {
+            Some(m) => {
+                let g = |k: &str| m.terms.get(k).copied().unwrap_or(f64::NAN);
+                format!(
+                    " loss terms · ‖∇θ‖ mle {} prior {} bc {} ",
+                    num(g("grad_norm_mle"), 2),
+                    num(g("grad_norm_prior"), 2),
+                    num(g("grad_norm_bc"), 2),
+                )
+            }
+            None => " loss terms per step ".to_string(),
+        };
+        line_chart(f, loss, &title, data, xb, yb, "step");
         let mut rp: Vec<(f64, f64)> = Vec::new();
         if let Some(r0) = run.inputs.reference_return {
             rp.push((0.0, r0));

@@ -46,7 +46,9 @@
 //!   learning rate restarts (warm-up + cosine) every round.
 
 pub mod data;
+pub mod instruments;
 pub mod loss;
 pub mod method;
 pub mod protocol;
+pub mod terms;
 pub mod train;

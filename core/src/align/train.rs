@@ -6,12 +6,15 @@
 
 use burn::module::Module;
 use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
-use burn::tensor::{Device, Int, Tensor, TensorData};
+use burn::tensor::{Device, Tensor, TensorData};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::loss::{diffusion_advantage, likelihood_advantage, mle_loss, prior_loss, AbarEstimator};
+use super::instruments::{grad_norm, GradNorms, GRAD_NORMS_EVERY};
+use super::loss::{diffusion_advantage, likelihood_advantage, AbarEstimator};
 use super::method::AlignConfig;
+use super::terms::{losses, scalar, Forward};
+pub use super::terms::{NonFinite, Terms};
 use crate::policy::bc::DiffusionPolicy;
 use crate::policy::config::BcConfig;
 use crate::policy::diffusion::{normal, q_sample};
@@ -87,37 +90,6 @@ impl Reference {
     }
 }
 
-/// The loss terms of one step (means over the batch's pairs).
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
-pub struct Terms {
-    /// The optimised total.
-    pub total: f64,
-    /// The preference likelihood term (Eq. 11).
-    pub mle: f64,
-    /// The prior terms of winner and loser (Eq. 15), before the weight; 0 when unused.
-    pub prior: f64,
-    /// The BC / forward-KL term, before its weight; 0 when unused.
-    pub bc: f64,
-    /// The Ā estimate used.
-    pub abar: f64,
-    /// Mean |A| over the batch's segments.
-    pub mean_abs_advantage: f64,
-}
-
-/// Training produced a non-finite number.
-#[derive(Debug, thiserror::Error)]
-#[error("alignment diverged in round {round} at step {step}: the {term} term is {value}; lower `lr` or `alpha`")]
-pub struct NonFinite {
-    /// Round.
-    pub round: usize,
-    /// Step in the round.
-    pub step: usize,
-    /// Which term.
-    pub term: &'static str,
-    /// Its value.
-    pub value: f64,
-}
-
 #[allow(clippy::large_enum_variant)] // one per aligner
 enum Learner {
     Diffusion {
@@ -146,15 +118,10 @@ pub struct Aligner {
     pub round: usize,
     /// Steps done in the current round.
     pub step: usize,
-}
-
-/// What a forward pass over a batch of segments gives.
-struct Forward {
-    /// A(τ) per segment `[N]`.
-    a: Tensor<1>,
-    /// Mean ε-prediction error (or negative log-likelihood) of θ per element of the valid
-    /// windows: the BC / forward-KL term `[1]`.
-    bc: Tensor<1>,
+    /// Measure the terms' gradient norms every this many steps of a round (0: never;
+    /// default [`GRAD_NORMS_EVERY`]). Each measurement costs three more forward and backward
+    /// passes; the optimisation itself is unchanged.
+    pub grad_norms_every: usize,
 }
 
 impl Aligner {
@@ -210,6 +177,7 @@ impl Aligner {
             priors,
             round: 0,
             step: 0,
+            grad_norms_every: GRAD_NORMS_EVERY,
         }
     }
 
@@ -363,43 +331,26 @@ impl Aligner {
             .map(|p| p.0)
             .chain(picked.iter().map(|p| p.1))
             .collect();
+        // The instruments replay this step's forward with the same noise and Ā state.
+        let every = self.grad_norms_every;
+        let replay = (every > 0 && self.step.is_multiple_of(every))
+            .then(|| (rng.clone(), self.abar.clone()));
         let f = self.forward(&segs, &mut rng, &device, &plain);
-        let first = index(0..b, &device);
-        let second = index(b..2 * b, &device);
-        let y: Vec<f32> = picked.iter().map(|p| p.2).collect();
-        let y = Tensor::<1>::from_data(TensorData::new(y, [b]), &device);
-        let mle = mle_loss(
-            f.a.clone().select(0, first.clone()),
-            f.a.clone().select(0, second.clone()),
-            y,
-        )
-        .mean();
-        let mut total = mle.clone();
-        let mut terms = Terms {
-            mle: scalar(&mle),
-            mean_abs_advantage: scalar(&f.a.clone().abs().mean()),
-            ..Terms::default()
-        };
-        if cfg.method.uses_prior() {
-            let abar = self.abar.estimate(f.a.clone());
-            terms.abar = scalar(&abar);
-            let (al, be): (Vec<f32>, Vec<f32>) = segs.iter().map(|&s| self.priors[s]).unzip();
-            let n = segs.len();
-            let al = Tensor::<1>::from_data(TensorData::new(al, [n]), &device);
-            let be = Tensor::<1>::from_data(TensorData::new(be, [n]), &device);
-            // Per pair: prior(first) + prior(second) = 2 × the mean over the 2B segments.
-            let prior = prior_loss(f.a, abar, al, be).mean() * 2.0;
-            terms.prior = scalar(&prior);
-            total = total + prior * cfg.prior_weight as f32;
+        let (parts, mut terms) = losses(
+            &cfg,
+            &mut self.abar,
+            &self.priors,
+            f,
+            &picked,
+            &segs,
+            &device,
+        );
+        let mut total = parts.mle;
+        if let Some(p) = parts.prior {
+            total = total + p;
         }
-        let bc_w = if cfg.method == super::method::Method::Fkpd {
-            cfg.fkpd_weight + cfg.bc_weight
-        } else {
-            cfg.bc_weight
-        };
-        if bc_w > 0.0 {
-            terms.bc = scalar(&f.bc);
-            total = total + f.bc * bc_w as f32;
+        if let Some(bc) = parts.bc {
+            total = total + bc;
         }
         terms.total = scalar(&total);
         for (name, v) in [
@@ -417,6 +368,9 @@ impl Aligner {
                 });
             }
         }
+        if let Some((rng0, abar0)) = replay {
+            terms.grad_norms = Some(self.grad_norms(&segs, &picked, rng0, abar0));
+        }
         let lr = cfg.lr_at(self.step);
         let grads = total.backward();
         let opt = &mut self.opt;
@@ -432,6 +386,51 @@ impl Aligner {
         }
         self.step += 1;
         Ok(terms)
+    }
+
+    /// ‖∇_θ‖ of each weighted term of the step whose batch is `segs` / `picked`, replaying
+    /// its forward from `rng` and `abar` once per term (a backward consumes its graph); θ,
+    /// the optimiser and the running Ā are left as they were.
+    fn grad_norms(
+        &mut self,
+        segs: &[usize],
+        picked: &[(usize, usize, f32)],
+        rng: ChaCha8Rng,
+        abar: AbarEstimator,
+    ) -> GradNorms {
+        let cfg = self.config.clone();
+        let device = crate::policy::backend::train_device();
+        let plain = crate::policy::backend::device();
+        let mut out = [0.0f64; 3];
+        for (k, slot) in out.iter_mut().enumerate() {
+            let f = self.forward(segs, &mut rng.clone(), &device, &plain);
+            let (parts, _) = losses(
+                &cfg,
+                &mut abar.clone(),
+                &self.priors,
+                f,
+                picked,
+                segs,
+                &device,
+            );
+            let Some(term) = [Some(parts.mle), parts.prior, parts.bc][k].take() else {
+                continue;
+            };
+            let grads = term.backward();
+            *slot = match &self.learner {
+                Learner::Diffusion { theta, .. } => {
+                    grad_norm(theta, &GradientsParams::from_grads(grads, theta))
+                }
+                Learner::Gmm { theta, .. } => {
+                    grad_norm(theta, &GradientsParams::from_grads(grads, theta))
+                }
+            };
+        }
+        GradNorms {
+            mle: out[0],
+            prior: out[1],
+            bc: out[2],
+        }
     }
 
     /// A(τ) of every segment under the current θ (no gradient), one noise draw per window
@@ -482,6 +481,7 @@ impl Aligner {
             opt: AdamWConfig::new().init(),
             round: self.round,
             step: self.step,
+            grad_norms_every: 0,
         }
     }
 
@@ -502,14 +502,4 @@ impl Aligner {
             _ => unreachable!("learner and reference are built together"),
         }
     }
-}
-
-fn index(r: std::ops::Range<usize>, device: &Device) -> Tensor<1, Int> {
-    let v: Vec<i64> = r.map(|i| i as i64).collect();
-    let n = v.len();
-    Tensor::from_data(TensorData::new(v, [n]), device)
-}
-
-fn scalar(t: &Tensor<1>) -> f64 {
-    t.clone().into_scalar::<f32>() as f64
 }

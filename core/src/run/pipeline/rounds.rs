@@ -158,6 +158,14 @@ pub fn train_rounds(
                         t.insert("bc".into(), terms.bc);
                         t.insert("abar".into(), terms.abar);
                         t.insert("mean_abs_advantage".into(), terms.mean_abs_advantage);
+                        // Measured on every `GRAD_NORMS_EVERY`-th step (a metrics row then).
+                        if let Some(g) = terms.grad_norms {
+                            t.insert("grad_norm_mle".into(), g.mle);
+                            t.insert("grad_norm_prior".into(), g.prior);
+                            t.insert("grad_norm_bc".into(), g.bc);
+                            t.insert("grad_ratio_prior_mle".into(), g.prior_over_mle());
+                            t.insert("grad_ratio_bc_mle".into(), g.bc_over_mle());
+                        }
                         run.append_metric(&Metric {
                             step: g,
                             round,
