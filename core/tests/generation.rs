@@ -252,13 +252,7 @@ fn round_label_flips(
     store: &TrajectoryStore,
     round: u16,
 ) -> (f64, usize) {
-    let r = store.rewards.as_ref().unwrap();
-    let ret = |s: uapa_core::data::prefs::Segment| {
-        r[s.start as usize..(s.start + s.len as u64) as usize]
-            .iter()
-            .map(|&x| x as f64)
-            .sum::<f64>()
-    };
+    let ret = |s| segment_return(store, s);
     let (mut wrong, mut n) = (0usize, 0usize);
     for (pair, y) in uapa_core::align::data::round_pairs(set, round, Default::default()) {
         let (a, b) = set.pair_segments(pair);
@@ -321,16 +315,19 @@ fn group_per_round_gives_one_label_per_pair_per_round_at_the_papers_flip_rate() 
         .contains("all-groups or group-per-round"));
 }
 
+/// The true return of segment `s` of `store`.
+fn segment_return(store: &TrajectoryStore, s: uapa_core::data::prefs::Segment) -> f64 {
+    let r = store.rewards.as_ref().unwrap();
+    r[s.start as usize..(s.start + s.len as u64) as usize]
+        .iter()
+        .map(|&x| x as f64)
+        .sum()
+}
+
 /// Share of decisive votes that go against the segments' true returns, recomputed from the
 /// preference set and the dataset (not from the labeller's own bookkeeping).
 fn measured_reversal(set: &uapa_core::PreferenceSet, store: &TrajectoryStore) -> (f64, u64, u64) {
-    let r = store.rewards.as_ref().unwrap();
-    let ret = |s: uapa_core::data::prefs::Segment| {
-        r[s.start as usize..(s.start + s.len as u64) as usize]
-            .iter()
-            .map(|&x| x as f64)
-            .sum::<f64>()
-    };
+    let ret = |s| segment_return(store, s);
     let (mut against, mut n) = (0u64, 0u64);
     for v in &set.votes {
         let (a, b) = set.pair_segments(v.pair);

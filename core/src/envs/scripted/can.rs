@@ -14,7 +14,7 @@
 //! the drop point is [`INSET`] inwards of it, towards the robot. A can is a cylinder: no yaw
 //! is needed.
 
-use super::{p, Expert};
+use super::{p, toward, Expert};
 use crate::envs::reply::WorkerSpec;
 
 /// Height above the can's centre to hover at before descending (metres).
@@ -88,7 +88,7 @@ impl Expert for CanExpert {
                 // Up first, barely moving sideways: clear the bin walls.
                 a = [0.2 * p(t[0]), 0.2 * p(t[1]), 1.0, 0.0, 0.0, 0.0, 1.0];
             } else {
-                a = [p(t[0]), p(t[1]), p(t[2]), 0.0, 0.0, 0.0, 1.0];
+                a = toward(t, 1.0);
             }
         } else if over_bin {
             a[2] = 1.0;
@@ -97,9 +97,9 @@ impl Expert for CanExpert {
             a[6] = 1.0;
             a[2] = if gap < CLOSED { 1.0 } else { 0.0 };
         } else if horizontal < ALIGNED {
-            a = [p(d[0]), p(d[1]), p(d[2]), 0.0, 0.0, 0.0, -1.0];
+            a = toward(d, -1.0);
         } else {
-            a = [p(d[0]), p(d[1]), p(d[2] + HOVER), 0.0, 0.0, 0.0, -1.0];
+            a = toward([d[0], d[1], d[2] + HOVER], -1.0);
         }
         a
     }

@@ -5,7 +5,7 @@
 //! the observation: move above the cube with the gripper open, turning the fingers square to
 //! the cube (yaw modulo 90°); descend; close; lift once the fingers have closed on the cube.
 
-use super::{p, turn, wrap, yaw, Expert};
+use super::{toward, turn, wrap, yaw, Expert};
 
 /// Height above the cube's centre to hover at before descending (metres).
 const HOVER: f64 = 0.05;
@@ -34,27 +34,19 @@ impl LiftExpert {
         let d = [cube[0] - eef[0], cube[1] - eef[1], cube[2] - eef[2]];
         let horizontal = d[0].hypot(d[1]);
         let dist = (horizontal * horizontal + d[2] * d[2]).sqrt();
-        let mut a = [0.0; 7];
-        if cube[2] > LIFTED {
+        let mut a = if cube[2] > LIFTED {
             // Lifted: keep it centred and go up.
-            a[0] = p(d[0]);
-            a[1] = p(d[1]);
+            let mut a = toward(d, 1.0);
             a[2] = 1.0;
-            a[6] = 1.0;
+            a
         } else if dist < AT_CUBE {
-            a[6] = 1.0;
-            a[2] = if gap < CLOSED { 1.0 } else { 0.0 };
+            let up = if gap < CLOSED { 1.0 } else { 0.0 };
+            [0.0, 0.0, up, 0.0, 0.0, 0.0, 1.0]
         } else if horizontal < ALIGNED {
-            a[0] = p(d[0]);
-            a[1] = p(d[1]);
-            a[2] = p(d[2]);
-            a[6] = -1.0;
+            toward(d, -1.0)
         } else {
-            a[0] = p(d[0]);
-            a[1] = p(d[1]);
-            a[2] = p(d[2] + HOVER);
-            a[6] = -1.0;
-        }
+            toward([d[0], d[1], d[2] + HOVER], -1.0)
+        };
         // Turn the fingers square to the cube: the smallest yaw error modulo 90°. (Until
         // 2026-12-17 the sign was reversed, which turned the fingers to 45° off the faces:
         // the cube's 5.7 cm diagonal still fitted the 8 cm opening, so it went unseen.)

@@ -47,6 +47,12 @@ pub(crate) fn p(e: f64) -> f64 {
     (GAIN * e).clamp(-1.0, 1.0)
 }
 
+/// The action that moves by `GAIN · d` (`d`: position error in metres) with the gripper at
+/// `grip` (−1 open, 1 closed) and no rotation: the servo every phase of the experts uses.
+pub(crate) fn toward(d: [f64; 3], grip: f64) -> [f64; 7] {
+    [p(d[0]), p(d[1]), p(d[2]), 0.0, 0.0, 0.0, grip]
+}
+
 /// The z-rotation action that turns a yaw error `err` (target − current, radians) away.
 pub(crate) fn turn(err: f64) -> f64 {
     (YAW_GAIN * err).clamp(-1.0, 1.0)

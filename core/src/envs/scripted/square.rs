@@ -17,7 +17,7 @@
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
-use super::{p, turn, wrap, yaw, Expert};
+use super::{p, toward, turn, wrap, yaw, Expert};
 use crate::envs::reply::WorkerSpec;
 
 /// How far beyond the handle site the fingers close (metres).
@@ -126,21 +126,15 @@ impl Expert for SquareExpert {
             a[6] = -1.0;
         } else {
             let err = wrap(psi - yaw(&obs[17..21]), PI);
-            a[5] = turn(err);
             if dist < AT_HANDLE {
                 a[6] = 1.0;
                 a[2] = if gap < CLOSED { 1.0 } else { 0.0 };
             } else if horizontal < ALIGNED.0 && err.abs() < ALIGNED.1 {
-                a[0] = p(d[0]);
-                a[1] = p(d[1]);
-                a[2] = p(d[2]);
-                a[6] = -1.0;
+                a = toward(d, -1.0);
             } else {
-                a[0] = p(d[0]);
-                a[1] = p(d[1]);
-                a[2] = p(d[2] + HOVER);
-                a[6] = -1.0;
+                a = toward([d[0], d[1], d[2] + HOVER], -1.0);
             }
+            a[5] = turn(err);
         }
         a
     }
