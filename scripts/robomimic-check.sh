@@ -25,7 +25,8 @@ for t in lift can square; do
   files+=("$out/$t-scripted.hdf5")
 done
 for t in transport kitchen; do
-  "$uapa" datasets generate "$t" --kind random --steps 300 --out "$out/$t-random.hdf5"
+  # Two whole episodes: a single one would be all `train` (valid_split).
+  "$uapa" datasets generate "$t" --kind random --episodes 2 --out "$out/$t-random.hdf5"
   files+=("$out/$t-random.hdf5")
 done
 "$py" "$root/scripts/robomimic_check.py" "${files[@]}"
