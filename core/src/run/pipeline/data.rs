@@ -22,11 +22,15 @@ pub fn dataset(
         None => {
             let g = &cfg.data.generate;
             let p = work.join(format!(
-                "{}-{}-{}-s{}.hdf5",
+                "{}-{}-{}-s{}{}.hdf5",
                 env.d4rl_name(),
                 g.kind,
                 g.steps,
-                g.seed
+                g.seed,
+                g.noise.as_ref().map_or(String::new(), |n| {
+                    let levels: Vec<String> = n.iter().map(|x| x.to_string()).collect();
+                    format!("-noise{}", levels.join("_"))
+                })
             ));
             if !p.exists() && env.is_manipulation() {
                 scripted_dataset(env, g, &p, work, progress)?;
@@ -85,6 +89,11 @@ fn scripted_dataset(
             g.kind
         )));
     }
+    if let Some(bad) = g.noise.iter().flatten().find(|n| **n < 0.0) {
+        return Err(PipelineError::Config(format!(
+            "data.generate.noise: levels must be ≥ 0 (got {bad})"
+        )));
+    }
     progress(Progress::Phase {
         name: "demos",
         of: g.steps,
@@ -93,7 +102,10 @@ fn scripted_dataset(
         env,
         steps: g.steps,
         episodes: None,
-        noise: crate::envs::demos::NOISE_LEVELS.to_vec(),
+        noise: g
+            .noise
+            .clone()
+            .unwrap_or_else(|| crate::envs::demos::NOISE_LEVELS.to_vec()),
         seed: g.seed,
         workers: std::thread::available_parallelism().map_or(2, |n| n.get()),
         horizon: None,

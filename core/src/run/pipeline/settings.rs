@@ -53,6 +53,11 @@ pub struct GenerateSettings {
     pub steps: usize,
     /// Seed.
     pub seed: u64,
+    /// `scripted` only: the noise levels on the expert's translation actions (default
+    /// [`crate::envs::demos::NOISE_LEVELS`]; Square wants smaller ones, datasets/README.md).
+    /// Left out of configs and of the cached file's name when unset.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub noise: Option<Vec<f64>>,
 }
 
 impl Default for GenerateSettings {
@@ -61,6 +66,7 @@ impl Default for GenerateSettings {
             kind: "medium-replay".into(),
             steps: 20_000,
             seed: 42,
+            noise: None,
         }
     }
 }
