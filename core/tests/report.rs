@@ -81,6 +81,7 @@ fn experiment_and_run_reports_are_valid_exact_and_deterministic() {
             exp.join("cells/diff-uapa-reversal_0.2_0.5-s42"),
             vec![
                 "training_curves",
+                "gradient_norms",
                 "beta_pdfs",
                 "regret_margins",
                 "calibration",

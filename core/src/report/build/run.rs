@@ -59,6 +59,34 @@ pub fn run(dir: &Path) -> Result<Report, ReportError> {
             diagonal: false,
         },
     });
+    // Issue 21's instruments (measured on some steps only): which term drives the update.
+    let norms: Vec<Series> = ["mle", "prior", "bc"]
+        .iter()
+        .filter_map(|k| {
+            let p = term(&format!("grad_norm_{k}"));
+            p.iter().any(|x| x.1 != 0.0).then(|| Series {
+                name: (*k).into(),
+                points: p,
+                band: None,
+            })
+        })
+        .collect();
+    if !norms.is_empty() {
+        figures.push(Figure {
+            name: "gradient_norms".into(),
+            title: format!(
+                "{} gradient norm on θ of each weighted loss term",
+                res.method
+            ),
+            x_label: "optimiser step (all rounds)".into(),
+            y_label: "‖∇θ‖₂".into(),
+            plot: Plot::Lines {
+                series: norms,
+                vlines: (1..nr).map(|r| (r * steps) as f64).collect(),
+                diagonal: false,
+            },
+        });
+    }
     let mut rets = vec![(0.0, res.reference_return.unwrap_or(f64::NAN))];
     rets.extend(
         res.returns
