@@ -69,6 +69,8 @@ fn alignment_starts_at_zero_advantage_fits_votes_and_is_deterministic() {
         t.mle
     );
     assert!(t.mean_abs_advantage < 1e-6);
+    // Every gap is 0 at the first step: no pair is saturated.
+    assert_eq!(t.saturated, 0.0);
 
     let run = |cfg: &AlignConfig| {
         let mut steps = Vec::new();
@@ -106,6 +108,7 @@ fn alignment_starts_at_zero_advantage_fits_votes_and_is_deterministic() {
         last.terms.mle
     );
     assert_eq!(last.priors.len(), set.segments.len());
+    assert!((0.0..=1.0).contains(&last.terms.saturated));
     let (again, steps2) = run(&cfg);
     assert_eq!(steps, steps2, "same seed, same loss curve");
     assert_eq!(again[1].advantages, last.advantages);

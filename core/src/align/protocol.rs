@@ -302,6 +302,7 @@ fn mean_terms(ts: &[Terms]) -> Terms {
         m.bc += t.bc / n;
         m.abar += t.abar / n;
         m.mean_abs_advantage += t.mean_abs_advantage / n;
+        m.saturated += t.saturated / n;
     }
     m
 }

@@ -23,6 +23,10 @@ pub struct Terms {
     pub abar: f64,
     /// Mean |A| over the batch's segments.
     pub mean_abs_advantage: f64,
+    /// Share of the batch's pairs the likelihood has saturated: σ(|A₁ − A₂|) > 0.95, where
+    /// its gradient has all but vanished (an instrument of issue 21).
+    #[serde(default)]
+    pub saturated: f64,
     /// Gradient norm of each term on θ, on the steps they are measured
     /// ([`Aligner::grad_norms_every`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -76,15 +80,16 @@ pub(super) fn losses(
     let second = index(b..2 * b, device);
     let y: Vec<f32> = picked.iter().map(|p| p.2).collect();
     let y = Tensor::<1>::from_data(TensorData::new(y, [b]), device);
-    let mle = mle_loss(
-        f.a.clone().select(0, first),
-        f.a.clone().select(0, second),
-        y,
-    )
-    .mean();
+    let (a1, a2) = (f.a.clone().select(0, first), f.a.clone().select(0, second));
+    let gaps: Vec<f32> = (a1.clone() - a2.clone())
+        .into_data()
+        .try_to_vec()
+        .expect("f32 advantages");
+    let mle = mle_loss(a1, a2, y).mean();
     let mut terms = Terms {
         mle: scalar(&mle),
         mean_abs_advantage: scalar(&f.a.clone().abs().mean()),
+        saturated: saturated_share(&gaps),
         ..Terms::default()
     };
     let mut parts = Parts {
@@ -124,4 +129,30 @@ pub(super) fn index(r: std::ops::Range<usize>, device: &Device) -> Tensor<1, Int
 
 pub(super) fn scalar(t: &Tensor<1>) -> f64 {
     t.clone().into_scalar::<f32>() as f64
+}
+
+/// σ(x) > 0.95 exactly when x > ln 19.
+const SATURATED_GAP: f64 = 2.944_438_979_166_440_5;
+
+/// The share of advantage gaps `d` (A₁ − A₂ per pair) whose |d| exceeds ln 19, i.e. whose
+/// preference probability σ(|d|) is above 0.95.
+pub fn saturated_share(d: &[f32]) -> f64 {
+    let n = d
+        .iter()
+        .filter(|x| (x.abs() as f64) > SATURATED_GAP)
+        .count();
+    n as f64 / d.len().max(1) as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn saturation_starts_at_ln_19() {
+        // σ(ln 19) = 19 / 20 = 0.95 by hand; statrs-free check of the constant.
+        assert!((1.0 / (1.0 + (-SATURATED_GAP).exp()) - 0.95).abs() < 1e-15);
+        assert_eq!(saturated_share(&[0.0, 2.9, -3.0, 10.0]), 0.5);
+        assert_eq!(saturated_share(&[]), 0.0);
+    }
 }

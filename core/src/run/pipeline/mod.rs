@@ -24,7 +24,7 @@
 //! | file | content |
 //! |---|---|
 //! | `config.toml` | the resolved [`TrainConfig`] plus `[run]` (version, dataset, labels, their sha256) |
-//! | `metrics.jsonl` | one line every 5 steps: global `step`, `round`, `loss` (total), `lr`, `steps_per_s`, `terms` (`mle`, `prior`, `bc`, `abar`, `mean_abs_advantage`; on every 25th step of a round also `grad_norm_mle`, `grad_norm_prior`, `grad_norm_bc`: ‖∇θ‖ of each term as weighted in the total, and `grad_ratio_prior_mle`, `grad_ratio_bc_mle`) |
+//! | `metrics.jsonl` | one line every 5 steps: global `step`, `round`, `loss` (total), `lr`, `steps_per_s`, `terms` (`mle`, `prior`, `bc`, `abar`, `mean_abs_advantage`, `saturated`: the batch's share of pairs with σ(|A₁ − A₂|) > 0.95; on every 25th step of a round also `grad_norm_mle`, `grad_norm_prior`, `grad_norm_bc`: ‖∇θ‖ of each term as weighted in the total, and `grad_ratio_prior_mle`, `grad_ratio_bc_mle`) |
 //! | `status.json` | `phase` (`prior`/`align`/`eval`/`done`), `step`, `of`, `finished` |
 //! | `rounds/r<k>/segments.csv` | per segment: `segment,start,len,alpha,beta,advantage` |
 //! | `rounds/r<k>/pairs.csv` | per pair of the round: `pair,first,second,y,margin,contradicts` |

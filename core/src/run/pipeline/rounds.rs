@@ -158,6 +158,7 @@ pub fn train_rounds(
                         t.insert("bc".into(), terms.bc);
                         t.insert("abar".into(), terms.abar);
                         t.insert("mean_abs_advantage".into(), terms.mean_abs_advantage);
+                        t.insert("saturated".into(), terms.saturated);
                         // Measured on every `GRAD_NORMS_EVERY`-th step (a metrics row then).
                         if let Some(g) = terms.grad_norms {
                             t.insert("grad_norm_mle".into(), g.mle);
