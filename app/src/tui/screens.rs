@@ -401,10 +401,12 @@ fn segment_series(ws: &Workspace, s: u32, obs: bool, dim: usize) -> Vec<f64> {
 /// The label of an observation (`o`) or action column: by the file's robomimic key when it
 /// names its observation columns (`object[3]`, `r0_eef_pos[0]`), else `obs[ 3]` / `act[ 0]`.
 fn dim_name(ws: &Workspace, o: bool, d: usize) -> String {
-    match ws.store.as_ref() {
-        Some(st) if o && !st.obs_keys.is_empty() => st.obs_name(d),
-        _ => format!("{}[{d:>2}]", if o { "obs" } else { "act" }),
-    }
+    let named = ws
+        .store
+        .as_ref()
+        .filter(|_| o)
+        .and_then(|st| st.obs_name(d));
+    named.unwrap_or_else(|| format!("{}[{d:>2}]", if o { "obs" } else { "act" }))
 }
 
 /// The two segments of `pair` side by side. Each line is one observation or action

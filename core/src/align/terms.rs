@@ -64,6 +64,20 @@ pub(super) struct Parts {
     pub(super) bc: Option<Tensor<1>>,
 }
 
+impl Parts {
+    /// The optimised total: likelihood + λ·prior + w·BC, in that order.
+    pub(super) fn total(self) -> Tensor<1> {
+        let mut total = self.mle;
+        if let Some(p) = self.prior {
+            total = total + p;
+        }
+        if let Some(bc) = self.bc {
+            total = total + bc;
+        }
+        total
+    }
+}
+
 /// The loss terms of a batch from its forward pass `f` (pairs `picked`, segments `segs`:
 /// the firsts then the seconds), updating the running Ā; with their unweighted values.
 pub(super) fn losses(

@@ -345,13 +345,8 @@ impl Aligner {
             &segs,
             &device,
         );
-        let mut total = parts.mle;
-        if let Some(p) = parts.prior {
-            total = total + p;
-        }
-        if let Some(bc) = parts.bc {
-            total = total + bc;
-        }
+        let used = [parts.prior.is_some(), parts.bc.is_some()];
+        let total = parts.total();
         terms.total = scalar(&total);
         for (name, v) in [
             ("total", terms.total),
@@ -369,7 +364,8 @@ impl Aligner {
             }
         }
         if let Some((rng0, abar0)) = replay {
-            terms.grad_norms = Some(self.grad_norms(&segs, &picked, rng0, abar0));
+            terms.grad_norms =
+                Some(self.grad_norms(&segs, &picked, &rng0, &abar0, used, &device, &plain));
         }
         let lr = cfg.lr_at(self.step);
         let grads = total.backward();
@@ -388,48 +384,49 @@ impl Aligner {
         Ok(terms)
     }
 
-    /// ‖∇_θ‖ of each weighted term of the step whose batch is `segs` / `picked`, replaying
-    /// its forward from `rng` and `abar` once per term (a backward consumes its graph); θ,
-    /// the optimiser and the running Ā are left as they were.
+    /// ‖∇_θ‖ of each weighted term the step used (`used`: prior, BC; the likelihood always),
+    /// replaying the step's forward from `rng` and `abar` once per term, since a backward
+    /// consumes its graph; θ, the optimiser and the running Ā are left as they were.
+    #[allow(clippy::too_many_arguments)]
     fn grad_norms(
-        &mut self,
+        &self,
         segs: &[usize],
         picked: &[(usize, usize, f32)],
-        rng: ChaCha8Rng,
-        abar: AbarEstimator,
+        rng: &ChaCha8Rng,
+        abar: &AbarEstimator,
+        used: [bool; 2],
+        device: &Device,
+        plain: &Device,
     ) -> GradNorms {
-        let cfg = self.config.clone();
-        let device = crate::policy::backend::train_device();
-        let plain = crate::policy::backend::device();
-        let mut out = [0.0f64; 3];
-        for (k, slot) in out.iter_mut().enumerate() {
-            let f = self.forward(segs, &mut rng.clone(), &device, &plain);
-            let (parts, _) = losses(
-                &cfg,
+        let norm_of = |k: usize| {
+            let f = self.forward(segs, &mut rng.clone(), device, plain);
+            let (p, _) = losses(
+                &self.config,
                 &mut abar.clone(),
                 &self.priors,
                 f,
                 picked,
                 segs,
-                &device,
+                device,
             );
-            let Some(term) = [Some(parts.mle), parts.prior, parts.bc][k].take() else {
-                continue;
+            let Some(term) = [Some(p.mle), p.prior, p.bc].into_iter().nth(k).flatten() else {
+                return 0.0;
             };
             let grads = term.backward();
-            *slot = match &self.learner {
+            match &self.learner {
                 Learner::Diffusion { theta, .. } => {
                     grad_norm(theta, &GradientsParams::from_grads(grads, theta))
                 }
                 Learner::Gmm { theta, .. } => {
                     grad_norm(theta, &GradientsParams::from_grads(grads, theta))
                 }
-            };
-        }
+            }
+        };
+        let [prior, bc] = used;
         GradNorms {
-            mle: out[0],
-            prior: out[1],
-            bc: out[2],
+            mle: norm_of(0),
+            prior: if prior { norm_of(1) } else { 0.0 },
+            bc: if bc { norm_of(2) } else { 0.0 },
         }
     }
 

@@ -155,10 +155,10 @@ impl TrajectoryStore {
         self.actions.cols
     }
 
-    /// The name of observation column `d`: `key[i]` by [`TrajectoryStore::obs_keys`] when
-    /// they cover the observation (robomimic's low-dim keys, `robot0_` shortened to `r0_`
-    /// so a label stays short), else `obs[d]`.
-    pub fn obs_name(&self, d: usize) -> String {
+    /// The name of observation column `d`, `key[i]`, by [`TrajectoryStore::obs_keys`]
+    /// (robomimic's low-dim keys, `robot0_` shortened to `r0_` so a label stays short);
+    /// `None` when the keys do not cover the observation exactly.
+    pub fn obs_name(&self, d: usize) -> Option<String> {
         let covered: usize = self.obs_keys.iter().map(|k| k.1).sum();
         if covered == self.obs_dim() {
             let mut first = 0;
@@ -167,12 +167,12 @@ impl TrajectoryStore {
                     let short = key
                         .strip_prefix("robot")
                         .map_or(key.clone(), |rest| format!("r{rest}"));
-                    return format!("{short}[{}]", d - first);
+                    return Some(format!("{short}[{}]", d - first));
                 }
                 first += w;
             }
         }
-        format!("obs[{d}]")
+        None
     }
 
     /// A store from per-row columns (row-major matrices): observations, next observations,
@@ -418,9 +418,9 @@ mod tests {
             observations: Matrix::new(1, 5, vec![0.0; 5]).unwrap(),
             ..Default::default()
         };
-        assert_eq!(s.obs_name(3), "obs[3]");
+        assert_eq!(s.obs_name(3), None);
         s.obs_keys = vec![("object".into(), 3), ("robot0_eef_pos".into(), 2)];
-        let names: Vec<String> = (0..5).map(|d| s.obs_name(d)).collect();
+        let names: Vec<String> = (0..5).map(|d| s.obs_name(d).unwrap()).collect();
         assert_eq!(
             names,
             [
@@ -433,6 +433,6 @@ mod tests {
         );
         // Keys that do not cover the observation are not trusted.
         s.obs_keys.pop();
-        assert_eq!(s.obs_name(4), "obs[4]");
+        assert_eq!(s.obs_name(4), None);
     }
 }

@@ -120,7 +120,8 @@ fn finish(
 
 /// Runs the scripted expert of `spec.env` at every noise level in `spec.workers` workers.
 pub fn generate(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<Demos, EnvError> {
-    if !matches!(spec.env, EnvKind::Lift | EnvKind::Can | EnvKind::Square) {
+    // Checked before any worker starts; `scripted::expert` builds the expert itself.
+    if !scripted::TASKS.contains(&spec.env) {
         return Err(EnvError::Unsupported(format!(
             "no scripted expert for {} yet (lift, can and square have one); read robomimic's own datasets instead (`uapa inspect FILE.hdf5`)",
             spec.env.d4rl_name()

@@ -106,6 +106,9 @@ impl Policy for Noisy<'_> {
     }
 }
 
+/// The tasks that have a scripted expert ([`expert`] builds one for each).
+pub const TASKS: [EnvKind; 3] = [EnvKind::Lift, EnvKind::Can, EnvKind::Square];
+
 /// The scripted expert of `env`, built from its worker's spec (observation width, scene
 /// constants), or why there is none.
 pub fn expert(env: EnvKind, spec: &WorkerSpec) -> Result<Box<dyn Expert>, String> {
@@ -133,6 +136,22 @@ pub fn expert(env: EnvKind, spec: &WorkerSpec) -> Result<Box<dyn Expert>, String
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_listed_task_has_an_expert_and_no_other() {
+        let spec = WorkerSpec::empty();
+        for env in EnvKind::ALL {
+            let msg = match expert(env, &spec) {
+                Ok(_) => String::new(),
+                Err(e) => e,
+            };
+            assert_eq!(
+                !msg.contains("no scripted expert"),
+                TASKS.contains(&env),
+                "{env:?}: {msg}"
+            );
+        }
+    }
 
     #[test]
     fn yaw_and_wrap_match_hand_values() {
