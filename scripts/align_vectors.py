@@ -6,6 +6,8 @@ Standard library only, float64, written directly from the paper's equations:
   A(τ) likelihood = α·Σ_w γ^{s_w} (log π_θ − log π_ref) (CPL)
   MLE  = −[y ln σ(A1 − A2) + (1 − y) ln σ(A2 − A1)]
   prior = −ln Beta(σ(A − Ā); α_τ + 1, β_τ + 1), the Beta density written out
+  MLE with loser weight κ = −[y ln σ(A1 − κ A2) + (1 − y) ln σ(A2 − κ A1)]
+  prior scaling (core/src/align/scaling.rs): range:LO:HI and total:K, from their definitions
 Run: python3 scripts/align_vectors.py > core/tests/data/align_vectors.json
 """
 import json
@@ -49,9 +51,41 @@ mle_lik = [mle(a_lik[i], a_lik[j], yy) for (i, j), yy in zip(pairs, y)]
 # Diff-UAPA (Eq. 16) per pair: MLE + prior(first) + prior(second), prior weight 1.
 uapa = [mle_diff[k] + prior[i] + prior[j] for k, (i, j) in enumerate(pairs)]
 
+KAPPA = 0.5
+
+
+def mle_kappa(a, b, yy, k):
+    return -(yy * math.log(sigmoid(a - k * b)) + (1.0 - yy) * math.log(sigmoid(b - k * a)))
+
+
+mle_kappa_diff = [mle_kappa(a_diff[i], a_diff[j], yy, KAPPA) for (i, j), yy in zip(pairs, y)]
+
+# Prior scaling on a small set of fitted priors (one of them far out, to hit the clamp).
+fitted = [(15.0, 3.0), (2.0, 9.0), (0.5, 0.5), (7.0, 7.0), (120.0, 1.0), (4.0, 0.0), (1.0, 1.0),
+          (2.0, 2.0), (3.0, 1.0), (1.0, 3.0), (0.0, 0.0), (2.0, 1.0), (60.0, 1.0)]
+RANGE_LO, RANGE_HI, TOTAL = 1.0, 3.0, 4.0
+pool = [v + 1.0 for ab in fitted for v in ab]
+mean = sum(pool) / len(pool)
+sd = math.sqrt(sum((v - mean) ** 2 for v in pool) / (len(pool) - 1))
+cap = mean + 3.0 * sd
+lo_v = min(min(v, cap) for v in pool)
+hi_v = max(min(v, cap) for v in pool)
+
+
+def squash(v):
+    return RANGE_LO + (min(v + 1.0, cap) - lo_v) * (RANGE_HI - RANGE_LO) / (hi_v - lo_v) - 1.0
+
+
+scaled_range = [(squash(a), squash(b)) for a, b in fitted]
+scaled_total = [(a * TOTAL / (a + b), b * TOTAL / (a + b)) if a + b > TOTAL else (a, b)
+                for a, b in fitted]
+
 print(json.dumps({
     "d": d, "log_ratio": lr, "weights": weights, "pairs": pairs, "y": y,
     "alpha_tau": a_tau, "beta_tau": b_tau, "scale": ALPHA * I, "alpha_lik": ALPHA_LIK,
     "a_diffusion": a_diff, "a_likelihood": a_lik, "abar": abar,
     "mle_diffusion": mle_diff, "mle_likelihood": mle_lik, "prior": prior, "uapa": uapa,
+    "kappa": KAPPA, "mle_kappa_diffusion": mle_kappa_diff,
+    "fitted_priors": fitted, "range": [RANGE_LO, RANGE_HI], "total": TOTAL,
+    "scaled_range": scaled_range, "scaled_total": scaled_total,
 }, indent=1))

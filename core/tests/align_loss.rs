@@ -5,8 +5,10 @@
 use burn::tensor::{DType, Device, Tensor, TensorData};
 use serde_json::Value;
 use uapa_core::align::loss::{
-    diffusion_advantage, likelihood_advantage, mle_loss, prior_loss, AbarEstimator, AbarMode,
+    diffusion_advantage, likelihood_advantage, mle_loss, mle_loss_weighted, prior_loss,
+    AbarEstimator, AbarMode,
 };
+use uapa_core::align::scaling::PriorScaling;
 
 fn vectors() -> Value {
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/align_vectors.json");
@@ -133,6 +135,101 @@ fn losses_equal_the_independent_float64_numbers() {
     assert_close(&out(prior.clone()), &flat(&v["prior"]), 1e-6, "prior");
     let (pf, ps) = pair_sides(&v, prior, &d);
     assert_close(&out(mle + pf + ps), &flat(&v["uapa"]), 1e-6, "Diff-UAPA");
+}
+
+/// The loser-weighted likelihood equals the independent numbers at κ = 0.5, is the plain
+/// likelihood exactly at κ = 1, and its gradient on the advantages passes a central
+/// difference; at κ = 0 a pair with y = 1 puts no gradient on its loser.
+#[test]
+fn loser_weighted_likelihood_matches_its_definition_and_its_gradient() {
+    let v = vectors();
+    let d = Device::flex();
+    let c = advantages(&v, &d);
+    let y = t1(&flat(&v["y"]), &d);
+    let kappa = v["kappa"].as_f64().unwrap() as f32;
+    let (f, s) = pair_sides(&v, c.a_diff.clone(), &d);
+    assert_close(
+        &out(mle_loss_weighted(f.clone(), s.clone(), y.clone(), kappa)),
+        &flat(&v["mle_kappa_diffusion"]),
+        1e-8,
+        "MLE κ = 0.5",
+    );
+    assert_eq!(
+        out(mle_loss_weighted(f.clone(), s.clone(), y.clone(), 1.0)),
+        out(mle_loss(f, s, y))
+    );
+    let ad = Device::flex().autodiff();
+    let total = |a1: Vec<f64>, a2: Vec<f64>, k: f32, dev: &Device| {
+        let yv = vec![1.0, 0.5, 0.25];
+        mle_loss_weighted(t1(&a1, dev), t1(&a2, dev), t1(&yv, dev), k).sum()
+    };
+    let (a1, a2) = (vec![0.3, -1.2, 2.0], vec![1.1, 0.4, -0.7]);
+    for k in [0.5f32, 0.0] {
+        let x1 = t1(&a1, &ad).require_grad();
+        let x2 = t1(&a2, &ad).require_grad();
+        let yv = vec![1.0, 0.5, 0.25];
+        let g = mle_loss_weighted(x1.clone(), x2.clone(), t1(&yv, &ad), k)
+            .sum()
+            .backward();
+        let grad = |x: &Tensor<1>| out(x.grad(&g).unwrap().into_data().into());
+        let (g1, g2) = (grad(&x1), grad(&x2));
+        let h = 1e-6;
+        for j in 0..3 {
+            for (side, got) in [(0, g1[j]), (1, g2[j])] {
+                let (mut up, mut dn) = ((a1.clone(), a2.clone()), (a1.clone(), a2.clone()));
+                if side == 0 {
+                    up.0[j] += h;
+                    dn.0[j] -= h;
+                } else {
+                    up.1[j] += h;
+                    dn.1[j] -= h;
+                }
+                let fd = (out(total(up.0, up.1, k, &d))[0] - out(total(dn.0, dn.1, k, &d))[0])
+                    / (2.0 * h);
+                assert!(
+                    (fd - got).abs() < 1e-6 * fd.abs().max(1.0),
+                    "κ {k} side {side} pair {j}: autodiff {got} vs difference {fd}"
+                );
+            }
+        }
+        if k == 0.0 {
+            // Pair 0 has y = 1: its loser (the second) gets no push.
+            assert_eq!(g2[0], 0.0);
+            assert!(g1[0] < 0.0);
+        }
+    }
+}
+
+/// Both prior scalings equal the independent numbers (the clamp at mean + 3 sd included).
+#[test]
+fn prior_scalings_match_their_definitions() {
+    let v = vectors();
+    let pairs = |x: &Value| -> Vec<(f64, f64)> {
+        x.as_array()
+            .unwrap()
+            .iter()
+            .map(|p| (p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
+            .collect()
+    };
+    let fitted = pairs(&v["fitted_priors"]);
+    let r = flat(&v["range"]);
+    let flat_pairs =
+        |p: Vec<(f64, f64)>| -> Vec<f64> { p.into_iter().flat_map(|(a, b)| [a, b]).collect() };
+    let got = PriorScaling::Range { lo: r[0], hi: r[1] }.apply(&fitted);
+    assert_close(
+        &flat_pairs(got),
+        &flat_pairs(pairs(&v["scaled_range"])),
+        1e-12,
+        "range",
+    );
+    let got = PriorScaling::Total(v["total"].as_f64().unwrap()).apply(&fitted);
+    assert_close(
+        &flat_pairs(got),
+        &flat_pairs(pairs(&v["scaled_total"])),
+        1e-12,
+        "total",
+    );
+    assert_eq!(PriorScaling::None.apply(&fitted), fitted);
 }
 
 /// The Diff-UAPA objective summed over the pairs, from per-window differences `d`.

@@ -295,3 +295,82 @@ fn comparator_prior_ranks_segments_like_the_votes() {
         avg(&lo)
     );
 }
+
+/// Every float parameter of a policy, flattened in visiting order.
+fn params(p: &Reference) -> Vec<f32> {
+    use burn::module::{Module, ModuleVisitor, Param};
+    struct Flat(Vec<f32>);
+    impl ModuleVisitor for Flat {
+        fn visit_float<const D: usize>(&mut self, p: &Param<burn::tensor::Tensor<D>>) {
+            self.0
+                .extend(p.val().into_data().convert::<f32>().iter::<f32>());
+        }
+    }
+    let mut f = Flat(Vec::new());
+    match p {
+        Reference::Diffusion(p) => p.model.visit(&mut f),
+        Reference::Gmm(p) => p.model.visit(&mut f),
+    }
+    f.0
+}
+
+/// `align.ema`: the optimisation is untouched (θ's live weights are the same with and
+/// without it), the evaluated policy is the average ema ← d·ema + (1 − d)·θ with BC's
+/// schedule d(k) (d(0) = 0: after one step it is θ itself), and it differs from θ after
+/// more steps.
+#[test]
+fn ema_of_theta_averages_the_live_weights_without_changing_them() {
+    use uapa_core::policy::ema::ema_decay;
+    let (store, set) = fixture();
+    let bc = BcConfig::new()
+        .with_steps(40)
+        .with_warmup(4)
+        .with_hidden(32);
+    let pol = train_bc(&store, &bc, |_, _| {});
+    let data = SegmentWindows::build(&set, &store, &pol.obs_norm, &pol.act_norm, 8, 2, 4).unwrap();
+    let pairs: Vec<(usize, usize, f32)> = set
+        .pairs
+        .iter()
+        .map(|p| (p.a as usize, p.b as usize, 1.0))
+        .collect();
+    let cfg = quick().with_method(Method::DiffCpl);
+    let mut plain = Aligner::new(Reference::Diffusion(pol.clone()), data.clone(), cfg.clone());
+    let mut avg = Aligner::new(
+        Reference::Diffusion(pol.clone()),
+        data.clone(),
+        cfg.with_ema(true),
+    );
+    assert!(plain.ema().is_none());
+    assert_eq!(
+        params(avg.ema().unwrap()),
+        params(&Reference::Diffusion(pol))
+    );
+    let mut want: Vec<f32> = Vec::new();
+    for k in 0..4 {
+        let a = plain.train_step(&pairs).unwrap();
+        let b = avg.train_step(&pairs).unwrap();
+        assert_eq!(a.total, b.total, "step {k}");
+        let live = params(&avg.live());
+        assert_eq!(live, params(&plain.live()), "step {k}");
+        let d = ema_decay(k) as f32;
+        want = if k == 0 {
+            live.clone()
+        } else {
+            want.iter()
+                .zip(&live)
+                .map(|(e, t)| e * d + t * (1.0 - d))
+                .collect()
+        };
+        let got = params(&avg.policy());
+        let worst = got
+            .iter()
+            .zip(&want)
+            .map(|(g, w)| (g - w).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-6, "step {k}: ema off by {worst}");
+        if k == 0 {
+            assert_eq!(got, live);
+        }
+    }
+    assert_ne!(params(&avg.policy()), params(&avg.live()));
+}

@@ -34,3 +34,34 @@ fn every_preset_parses_and_passes_its_checks() {
     }
     assert!(seen >= 12, "only {seen} presets found in {}", dir.display());
 }
+
+/// Alignment settings out of range are refused before anything runs, naming the key and the
+/// accepted range.
+#[test]
+fn out_of_range_alignment_settings_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../presets/quick.toml"),
+    )
+    .unwrap();
+    for (key, value, want) in [
+        (
+            "loser_weight",
+            "2.0",
+            "`align.loser_weight` must be in [0, 1]",
+        ),
+        ("prior_scaling", "\"range:3:1\"", "range:LO:HI"),
+        (
+            "prior_scaling",
+            "\"squash\"",
+            "unknown prior scaling `squash`",
+        ),
+        ("abar_rho", "0.0", "`align.abar_rho` must be in (0, 1]"),
+    ] {
+        let text = base.replace("[align]\n", &format!("[align]\n{key} = {value}\n"));
+        let p = dir.path().join("c.toml");
+        std::fs::write(&p, text).unwrap();
+        let e = TrainConfig::from_file(&p).unwrap_err().to_string();
+        assert!(e.contains(want), "{key} = {value}: {e}");
+    }
+}

@@ -839,11 +839,20 @@ fn train_runs_on_a_d4rl_file_with_uni_rlhf_labels() {
 }
 
 /// A train run stopped after one round and continued gives exactly the uninterrupted run's
-/// results, metrics and round files.
+/// results, metrics and round files; with the issue-21 alignment options on (EMA of θ, whose
+/// average is checkpointed beside θ, a loser weight and a prior scaling).
 #[test]
 fn train_resumes_after_the_last_finished_round_exactly() {
     let dir = tempfile::tempdir().unwrap();
-    let preset = repo().join("presets/quick.toml");
+    let mut cfg: toml::Table =
+        toml::from_str(&std::fs::read_to_string(repo().join("presets/quick.toml")).unwrap())
+            .unwrap();
+    let align = cfg["align"].as_table_mut().unwrap();
+    align.insert("ema".into(), true.into());
+    align.insert("loser_weight".into(), 0.5.into());
+    align.insert("prior_scaling".into(), "range:1:3".into());
+    let preset = dir.path().join("quick-options.toml");
+    std::fs::write(&preset, toml::to_string(&cfg).unwrap()).unwrap();
     let work = dir.path().join("work");
     let go = |out: &std::path::Path, extra: &[&str]| {
         let mut args = vec![
@@ -871,6 +880,16 @@ fn train_resumes_after_the_last_finished_round_exactly() {
     assert_eq!(status["finished"], false);
     let o = go(&part, &[]);
     assert!(text(&o.stderr).contains("resuming"), "{}", text(&o.stderr));
+    assert!(part.join("checkpoints/theta-ema-r0.bpk").exists());
+    // The scaled priors are what the rounds record: densities' parameters in [1, 3].
+    let seg = std::fs::read_to_string(part.join("rounds/r0/segments.csv")).unwrap();
+    for l in seg.lines().skip(1) {
+        let f: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+        assert!(
+            (0.0..=2.0 + 1e-9).contains(&f[3]) && (0.0..=2.0 + 1e-9).contains(&f[4]),
+            "{l}"
+        );
+    }
     let strip = |p: &std::path::Path| -> serde_json::Value {
         serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()
     };

@@ -51,6 +51,26 @@ pub fn mle_loss(a_first: Tensor<1>, a_second: Tensor<1>, y: Tensor<1>) -> Tensor
     (y * log_sigmoid(delta.clone()) + not_y * log_sigmoid(delta.neg())).neg()
 }
 
+/// The preference likelihood with the loser's advantage weighted by κ = `loser` (a
+/// stability option, not the paper's): −[y·log σ(A₁ − κA₂) + (1 − y)·log σ(A₂ − κA₁)].
+/// With κ = 1 it is [`mle_loss`] exactly; with κ = 0 a pair only raises its winner.
+///
+/// Shapes: `a_first`, `a_second`, `y` `[P]` → `[P]`.
+pub fn mle_loss_weighted(
+    a_first: Tensor<1>,
+    a_second: Tensor<1>,
+    y: Tensor<1>,
+    loser: f32,
+) -> Tensor<1> {
+    if loser == 1.0 {
+        return mle_loss(a_first, a_second, y);
+    }
+    let not_y = y.clone().neg() + 1.0;
+    let first_wins = a_first.clone() - a_second.clone() * loser;
+    let second_wins = a_second - a_first * loser;
+    (y * log_sigmoid(first_wins) + not_y * log_sigmoid(second_wins)).neg()
+}
+
 /// The prior loss per segment (Eq. 15): −log Beta(σ(A − Ā); α + 1, β + 1).
 ///
 /// Shapes: `a` `[N]`, `abar` `[1]` (broadcast), `alpha`, `beta` `[N]` → `[N]`.

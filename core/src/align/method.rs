@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use super::data::Ties;
 use super::loss::AbarMode;
+pub use super::scaling::PriorScaling;
 
 /// An alignment method of the paper's tables.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
@@ -161,6 +162,21 @@ pub struct AlignConfig {
     /// negative log-likelihood) on the preference segments' actions.
     #[config(default = 0.0)]
     pub bc_weight: f64,
+    /// Weight κ of the loser's advantage in the likelihood, −log σ(A_w − κ·A_l) (1: the
+    /// paper and the public code; below 1 the loser is pushed down less than the winner is
+    /// pushed up, a stability option; see `core/src/align/mod.rs`). In [0, 1].
+    #[config(default = 1.0)]
+    pub loser_weight: f64,
+    /// How the fitted prior's (α_τ, β_τ) are rescaled before the alignment uses them
+    /// (`"none"`: the paper's Eq. 16; `"range:LO:HI"`: the public code's squash of the
+    /// density's parameters into [LO, HI]; `"total:K"`: α_τ + β_τ capped at K, the mean kept).
+    #[config(default = "PriorScaling::None")]
+    pub prior_scaling: PriorScaling,
+    /// Evaluate (and report) an exponential moving average of θ instead of θ's live weights
+    /// (false: the paper; the public code evaluates an EMA). The average starts at the
+    /// reference, follows BC's schedule over the run's global step and carries across rounds.
+    #[config(default = false)]
+    pub ema: bool,
     /// Weight of FKPD's forward-KL term.
     #[config(default = 1.0)]
     pub fkpd_weight: f64,
@@ -198,6 +214,35 @@ pub struct AlignConfig {
 }
 
 impl AlignConfig {
+    /// Checks the ranges deserialising cannot: the error names the key, what it must be and
+    /// what it was.
+    pub fn check(&self) -> Result<(), String> {
+        let bad = |key: &str, want: &str, got: f64| {
+            Err(format!("`align.{key}` must be {want}; it is {got}"))
+        };
+        if !(0.0..=1.0).contains(&self.loser_weight) {
+            return bad(
+                "loser_weight",
+                "in [0, 1] (1: the paper)",
+                self.loser_weight,
+            );
+        }
+        // Numbers in configs are finite (`check_finite`), so plain comparisons do.
+        if self.lr <= 0.0 {
+            return bad("lr", "above 0", self.lr);
+        }
+        if !(self.abar_rho > 0.0 && self.abar_rho <= 1.0) {
+            return bad("abar_rho", "in (0, 1]", self.abar_rho);
+        }
+        if self.prior_weight < 0.0 {
+            return bad("prior_weight", "at least 0", self.prior_weight);
+        }
+        if self.batch == 0 {
+            return bad("batch", "at least 1", 0.0);
+        }
+        Ok(())
+    }
+
     /// Learning rate at step `k` of a round: linear warm-up, then cosine to 0.
     pub fn lr_at(&self, k: usize) -> f64 {
         if k < self.warmup {

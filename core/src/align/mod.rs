@@ -42,13 +42,35 @@
 //!   undiscounted; FKPD adds θ's ε-prediction loss on the segments' own actions as its
 //!   forward-KL estimate (weight `fkpd_weight`); BET-* replace ε-errors by the
 //!   log-likelihood ratio of a Gaussian-mixture chunk policy (CPL's form, scale α).
-//! - **θ's live weights** are evaluated after each round (no EMA during alignment), and the
-//!   learning rate restarts (warm-up + cosine) every round.
+//! - **Prior strength** (issue 21, difference 3). Eq. 16 adds the prior terms at weight 1
+//!   with the fitted (α_τ, β_τ) as they are; with 16 votes a pair the ELBO prior is about
+//!   Beta(15, 3), whose gradient (α+β)σ(z) − α is ~13–18× the likelihood's: a tight
+//!   per-segment trust region. That is the default (`prior_scaling = "none"`,
+//!   `prior_weight = 1`). The public code squashes the density's parameters into [1, 3]
+//!   and weights the term 0.25: `prior_scaling = "range:1:3"` (simplified to one affine map
+//!   of all segments' parameters) with `prior_weight = 0.25`; `"total:K"` caps α_τ + β_τ at
+//!   K keeping the prior mean. See `scaling.rs`; tested against independent numbers in
+//!   `core/tests/align_loss.rs`.
+//! - **Equal push on winner and loser** (issue 21, difference 4). Eq. 11 is symmetric in the
+//!   two advantages (`loser_weight = 1`, the paper and the public code). `loser_weight = κ`
+//!   < 1 uses −log σ(A_w − κ·A_l), so the loser's ε-error is driven up κ times as hard as the
+//!   winner's is driven down: a stability option against the drift of an unbounded loser
+//!   term (κ = 0 only raises winners). Tested (values and finite differences) in
+//!   `core/tests/align_loss.rs`.
+//! - **θ's live weights** are evaluated after each round by default (the paper is silent;
+//!   no EMA during alignment). `ema = true` evaluates an exponential moving average of θ
+//!   instead, as the public code does: BC's schedule (Chi et al.'s `EMAModel`, decay
+//!   1 − (1 + k)^(−¾) up to 0.9999) over the run's global step k, starting at the reference
+//!   and carried across rounds; it is checkpointed per round beside θ
+//!   (`checkpoints/theta-ema-r<k>.bpk`) so a resumed run continues it exactly. Advantages,
+//!   margins and the optimisation itself stay θ's. Tested in `core/tests/align_protocol.rs`.
+//! - The learning rate restarts (warm-up + cosine) every round.
 
 pub mod data;
 pub mod instruments;
 pub mod loss;
 pub mod method;
 pub mod protocol;
+pub mod scaling;
 pub mod terms;
 pub mod train;

@@ -42,8 +42,15 @@ pub enum Event<'a> {
         /// Its learning rate.
         lr: f64,
     },
-    /// A round finished; `theta` is the policy after it (to checkpoint).
-    Round(&'a RoundResult, &'a Reference),
+    /// A round finished.
+    Round {
+        /// Its results.
+        result: &'a RoundResult,
+        /// θ's live weights after it (to checkpoint and resume from).
+        theta: &'a Reference,
+        /// The moving average of θ after it, when `align.ema` (the evaluated policy).
+        ema: Option<&'a Reference>,
+    },
     /// A state of the evaluation rollouts after a round.
     Frame {
         /// Round.
@@ -165,6 +172,8 @@ pub struct Resume {
     pub done: Vec<RoundResult>,
     /// θ after the last finished round.
     pub theta: Reference,
+    /// The moving average of θ after it, when `align.ema`.
+    pub ema: Option<Reference>,
     /// The ELBO network after the last finished round (needed by -I).
     pub prior_net: Option<BetaPriorNet>,
 }
@@ -198,11 +207,13 @@ pub fn run_protocol_from(
     mut on: impl FnMut(Event<'_>),
 ) -> Result<Vec<RoundResult>, ProtocolError> {
     let (mut al, mut out, mut prior_net) = match resume {
-        Some(r) => (
-            Aligner::with_theta(reference, &r.theta, data, cfg.clone()),
-            r.done,
-            r.prior_net,
-        ),
+        Some(r) => {
+            let mut al = Aligner::with_theta(reference, &r.theta, data, cfg.clone());
+            if let Some(e) = &r.ema {
+                al.set_ema(e);
+            }
+            (al, r.done, r.prior_net)
+        }
         None => (Aligner::new(reference, data, cfg.clone()), Vec::new(), None),
     };
     let set_rounds = set.rounds();
@@ -227,7 +238,8 @@ pub fn run_protocol_from(
         if cfg.method.uses_prior() && (r == 0 || cfg.variant == PriorVariant::Incremental) {
             let (p, net, losses) = estimate_prior(cfg, set, al.data(), round, prior_net.take());
             prior_net = net;
-            priors = p;
+            // What the alignment uses, and what the round results record.
+            priors = cfg.prior_scaling.apply(&p);
             al.set_priors(&priors);
             on(Event::Prior {
                 round: r,
@@ -286,7 +298,11 @@ pub fn run_protocol_from(
             margins,
             eval,
         };
-        on(Event::Round(&res, &al.policy()));
+        on(Event::Round {
+            result: &res,
+            theta: &al.live(),
+            ema: al.ema(),
+        });
         out.push(res);
     }
     Ok(out)

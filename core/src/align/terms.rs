@@ -5,7 +5,7 @@
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
 use super::instruments::GradNorms;
-use super::loss::{mle_loss, prior_loss, AbarEstimator};
+use super::loss::{mle_loss_weighted, prior_loss, AbarEstimator};
 use super::method::AlignConfig;
 
 /// The loss terms of one step (means over the batch's pairs).
@@ -99,7 +99,7 @@ pub(super) fn losses(
         .into_data()
         .try_to_vec()
         .expect("f32 advantages");
-    let mle = mle_loss(a1, a2, y).mean();
+    let mle = mle_loss_weighted(a1, a2, y, cfg.loser_weight as f32).mean();
     let mut terms = Terms {
         mle: scalar(&mle),
         mean_abs_advantage: scalar(&f.a.clone().abs().mean()),

@@ -18,6 +18,7 @@ pub use super::terms::{NonFinite, Terms};
 use crate::policy::bc::DiffusionPolicy;
 use crate::policy::config::BcConfig;
 use crate::policy::diffusion::{normal, q_sample};
+use crate::policy::ema::ema_update;
 use crate::policy::gmm::{GmmNet, GmmPolicy};
 use crate::policy::net::{EpsModel, EpsNet};
 use crate::policy::segments::{Discount, SegmentWindows};
@@ -122,6 +123,8 @@ pub struct Aligner {
     /// default [`GRAD_NORMS_EVERY`]). Each measurement costs three more forward and backward
     /// passes; the optimisation itself is unchanged.
     pub grad_norms_every: usize,
+    /// The moving average of θ when `config.ema` (plain device), starting at the reference.
+    ema: Option<Reference>,
 }
 
 impl Aligner {
@@ -164,6 +167,7 @@ impl Aligner {
             },
         };
         let priors = vec![(1.0, 1.0); data.segments];
+        let ema = config.ema.then(|| reference.clone());
         Aligner {
             abar: AbarEstimator::new(config.abar, config.abar_rho),
             opt: AdamWConfig::new()
@@ -178,12 +182,21 @@ impl Aligner {
             round: 0,
             step: 0,
             grad_norms_every: GRAD_NORMS_EVERY,
+            ema,
         }
     }
 
     /// The segment windows being aligned on.
     pub fn data(&self) -> &SegmentWindows {
         &self.data
+    }
+
+    /// Continues the moving average of θ from `ema` (the average saved after an earlier
+    /// round); ignored unless `config.ema`.
+    pub fn set_ema(&mut self, ema: &Reference) {
+        if self.ema.is_some() {
+            self.ema = Some(ema.clone());
+        }
     }
 
     /// Sets the per-segment Beta prior parameters (α_τ, β_τ).
@@ -370,14 +383,23 @@ impl Aligner {
         let lr = cfg.lr_at(self.step);
         let grads = total.backward();
         let opt = &mut self.opt;
-        match &mut self.learner {
-            Learner::Diffusion { theta, .. } => {
+        // The average's schedule runs over the run's global step, so it carries across
+        // rounds and a resumed run continues it exactly.
+        let global = self.round * cfg.steps + self.step;
+        match (&mut self.learner, &mut self.ema) {
+            (Learner::Diffusion { theta, .. }, ema) => {
                 let g = GradientsParams::from_grads(grads, &*theta);
                 *theta = opt.step(lr, theta.clone(), g);
+                if let Some(Reference::Diffusion(p)) = ema {
+                    p.model = ema_update(p.model.clone(), &*theta, global);
+                }
             }
-            Learner::Gmm { theta, .. } => {
+            (Learner::Gmm { theta, .. }, ema) => {
                 let g = GradientsParams::from_grads(grads, &*theta);
                 *theta = opt.step(lr, theta.clone(), g);
+                if let Some(Reference::Gmm(p)) = ema {
+                    p.model = ema_update(p.model.clone(), &*theta, global);
+                }
             }
         }
         self.step += 1;
@@ -479,16 +501,31 @@ impl Aligner {
             round: self.round,
             step: self.step,
             grad_norms_every: 0,
+            ema: None,
         }
     }
 
-    /// The current θ as a policy (plain device), with the reference's normalisers.
+    /// The policy to evaluate: the moving average of θ when `config.ema`, else θ's live
+    /// weights ([`Aligner::live`]).
     pub fn policy(&self) -> Reference {
+        match &self.ema {
+            Some(e) => e.clone(),
+            None => self.live(),
+        }
+    }
+
+    /// The moving average of θ, when `config.ema`.
+    pub fn ema(&self) -> Option<&Reference> {
+        self.ema.as_ref()
+    }
+
+    /// θ's live weights as a policy (plain device), with the reference's normalisers: what
+    /// the optimiser continues from.
+    pub fn live(&self) -> Reference {
         match (&self.learner, &self.base) {
             (Learner::Diffusion { theta, .. }, Reference::Diffusion(p)) => {
                 let mut p = p.clone();
                 p.model = theta.valid();
-                // θ is the live weights: no EMA during alignment.
                 Reference::Diffusion(p)
             }
             (Learner::Gmm { theta, .. }, Reference::Gmm(p)) => {

@@ -92,8 +92,9 @@ pub fn train_rounds(
     let old_config = std::fs::read_to_string(out.join("config.toml")).ok();
     let run = RunDir::create(out)?;
     write_config(&run, cfg, &data_path, &data_sha, &label_paths)?;
-    let same = old_config
-        .is_some_and(|o| std::fs::read_to_string(out.join("config.toml")).is_ok_and(|n| n == o));
+    let same = old_config.is_some_and(|o| {
+        std::fs::read_to_string(out.join("config.toml")).is_ok_and(|n| same_settings(&o, &n))
+    });
     let resume = if same {
         resume_state(&run, cfg, &reference, &windows)?
     } else {
@@ -178,12 +179,24 @@ pub fn train_rounds(
                         run.write_status(&status("align", g + 1, false))?;
                     }
                 }
-                Event::Round(r, theta) => {
+                Event::Round {
+                    result: r,
+                    theta,
+                    ema,
+                } => {
                     write_round(&run, &set, r)?;
-                    let ck = run.path.join(format!("checkpoints/theta-r{}.bpk", r.round));
-                    match theta {
-                        Reference::Diffusion(p) => crate::run::dir::save_module(&ck, &p.model)?,
-                        Reference::Gmm(p) => crate::run::dir::save_module(&ck, &p.model)?,
+                    let save = |name: &str, policy: &Reference| {
+                        let ck = run
+                            .path
+                            .join(format!("checkpoints/{name}-r{}.bpk", r.round));
+                        match policy {
+                            Reference::Diffusion(p) => crate::run::dir::save_module(&ck, &p.model),
+                            Reference::Gmm(p) => crate::run::dir::save_module(&ck, &p.model),
+                        }
+                    };
+                    save("theta", theta)?;
+                    if let Some(e) = ema {
+                        save("theta-ema", e)?;
                     }
                     // Written last: its presence marks the round as finished.
                     let p = run.path.join(format!("rounds/r{}/result.json", r.round));
@@ -253,33 +266,58 @@ fn resume_state(
         return Ok(None);
     };
     let bad = unreadable_checkpoint;
-    let ck = run.path.join(format!("checkpoints/theta-r{last}.bpk"));
-    let theta = match reference {
-        Reference::Diffusion(p) => {
-            let mut p = p.clone();
-            p.model = p
-                .model
-                .clone()
-                .try_load_file(&ck)
-                .map_err(|e| bad(&ck, e.to_string()))?;
-            Reference::Diffusion(p)
-        }
-        Reference::Gmm(p) => {
-            let mut p = p.clone();
-            p.model = p
-                .model
-                .clone()
-                .try_load_file(&ck)
-                .map_err(|e| bad(&ck, e.to_string()))?;
-            Reference::Gmm(p)
-        }
+    let load = |name: &str| {
+        let ck = run.path.join(format!("checkpoints/{name}-r{last}.bpk"));
+        Ok::<_, PipelineError>(match reference {
+            Reference::Diffusion(p) => {
+                let mut p = p.clone();
+                p.model = p
+                    .model
+                    .clone()
+                    .try_load_file(&ck)
+                    .map_err(|e| bad(&ck, e.to_string()))?;
+                Reference::Diffusion(p)
+            }
+            Reference::Gmm(p) => {
+                let mut p = p.clone();
+                p.model = p
+                    .model
+                    .clone()
+                    .try_load_file(&ck)
+                    .map_err(|e| bad(&ck, e.to_string()))?;
+                Reference::Gmm(p)
+            }
+        })
+    };
+    let theta = load("theta")?;
+    let ema = if cfg.align.ema {
+        Some(load("theta-ema")?)
+    } else {
+        None
     };
     let prior_net = prior::resume_net(run, cfg, windows, last)?;
     Ok(Some(Resume {
         done,
         theta,
+        ema,
         prior_net,
     }))
+}
+
+/// Whether two `config.toml` texts describe the same run: the same `[run]` inputs and the
+/// same settings once missing keys take their defaults, so a run written before a setting
+/// existed (at its default) still resumes.
+fn same_settings(old: &str, new: &str) -> bool {
+    let parse = |t: &str| -> Option<(Option<toml::Value>, TrainConfig)> {
+        let mut table: toml::Table = toml::from_str(t).ok()?;
+        let run = table.remove("run");
+        let cfg: TrainConfig = toml::Value::Table(table).try_into().ok()?;
+        Some((run, cfg))
+    };
+    match (parse(old), parse(new)) {
+        (Some(a), Some(b)) => a == b,
+        _ => old == new,
+    }
 }
 
 fn write_config(
@@ -359,4 +397,23 @@ fn write_round(run: &RunDir, set: &PreferenceSet, r: &RoundResult) -> crate::io:
             .map_err(|e| crate::io::ReadError::io(&p, e))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::same_settings;
+
+    /// Regression: runs written before a setting existed resumed from scratch, because the
+    /// new key changed the text of `config.toml`; missing keys now compare as defaults.
+    #[test]
+    fn a_config_without_newer_keys_at_their_defaults_is_the_same_run() {
+        let base = "[run]\nversion = 1\ndataset = \"d.hdf5\"\n\n[data]\nenv = \"hopper\"\n";
+        let old = format!("{base}[align]\nsteps = 30\n");
+        let new = format!("{base}[align]\nsteps = 30\nema = false\nloser_weight = 1.0\n");
+        assert!(same_settings(&old, &new));
+        let ema = format!("{base}[align]\nsteps = 30\nema = true\n");
+        assert!(!same_settings(&old, &ema));
+        let other_data = old.replace("d.hdf5", "e.hdf5");
+        assert!(!same_settings(&old, &other_data));
+    }
 }

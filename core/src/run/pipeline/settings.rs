@@ -184,11 +184,13 @@ impl TrainConfig {
         Ok(cfg)
     }
 
-    /// Checks what deserialising cannot: the environment is one uapa knows.
+    /// Checks what deserialising cannot: the environment is one uapa knows and the
+    /// alignment settings are in range.
     pub fn check(&self) -> Result<(), String> {
         env_of(self)
             .map(|_| ())
-            .map_err(|e| format!("`data.env`: {e}"))
+            .map_err(|e| format!("`data.env`: {e}"))?;
+        self.align.check()
     }
 }
 
