@@ -170,6 +170,14 @@ fn run_dir(dir: &Path) {
             "segment,start,len,alpha,beta,advantage\n",
         )
         .unwrap();
+        // Round instruments for the first round only: the second shows dashes.
+        if r == 0 {
+            std::fs::write(
+                d.join("quality.json"),
+                r#"{"flip_rate":0.1,"prior_vs_next_share":null,"prior_vs_return":0.62,"prior_strength_mean":17.5,"prior_strength_sd":2.0,"advantage_vs_return":-0.05,"abar_exact":0.1,"abar_running":0.12}"#,
+            )
+            .unwrap();
+        }
         std::fs::write(
             d.join("pairs.csv"),
             "pair,first,second,y,margin,contradicts\n0,0,1,1,1.25,false\n2,4,5,0.5,-0.5,true\n5,10,11,0.25,0.75,true\n",

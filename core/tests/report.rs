@@ -141,6 +141,29 @@ fn experiment_and_run_reports_are_valid_exact_and_deterministic() {
         std::fs::remove_dir_all(&a).unwrap();
         std::fs::remove_dir_all(&b).unwrap();
     }
+    // The run report's round instruments are the run's quality.json files, one row a round.
+    let cell = exp.join("cells/diff-uapa-reversal_0.2_0.5-s42");
+    let rep = build::build(&build::detect(&cell).unwrap(), None).unwrap();
+    let t = rep
+        .tables
+        .iter()
+        .find(|t| t.name == "round_instruments")
+        .expect("a round_instruments table");
+    for (r, row) in t.rows.iter().enumerate() {
+        let q: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(cell.join(format!("rounds/r{r}/quality.json"))).unwrap(),
+        )
+        .unwrap();
+        let flip = q["flip_rate"].as_f64().expect("generated data has rewards");
+        // Labels of 2 groups with 20 % of pairs reversed at rate 0.5: some, not most, wrong.
+        assert!((0.0..0.5).contains(&flip), "round {r}: flip rate {flip}");
+        assert_eq!(
+            row[1],
+            uapa_core::report::table::Cell::Text(format!("{:.1}", 100.0 * flip))
+        );
+        assert!(q["prior_strength_mean"].as_f64().unwrap() > 0.0);
+    }
+    assert!(!t.rows.is_empty());
     // The experiment's table equals the cells' results, computed here independently.
     let rep = build::build(&build::detect(&exp).unwrap(), None).unwrap();
     let out = dir.path().join("t");

@@ -327,6 +327,8 @@ pub struct RunView {
     pub status: Option<Status>,
     /// Per-round evaluations.
     pub evals: Vec<EvalSummary>,
+    /// Per-round instruments (label flip rate, prior quality, Ā).
+    pub quality: Vec<uapa_core::align::quality::RoundQuality>,
     tail: MetricsTail,
     rounds_seen: Option<(usize, bool)>,
 }
@@ -350,6 +352,7 @@ impl RunView {
         self.metrics.extend(poll.metrics);
         self.status = follow::read_status(&self.dir).or(self.status.take());
         self.evals = follow::round_evals(&self.dir);
+        self.quality = follow::round_qualities(&self.dir);
         // config.toml, results.json and the round files change only when a round ends or
         // the run finishes: read them then, not every tick.
         let seen = (

@@ -854,10 +854,19 @@ impl Component for Training {
             .iter()
             .enumerate()
             .map(|(i, e)| {
+                let q = run.quality.get(i);
+                let opt = |x: Option<f64>, f: &dyn Fn(f64) -> String| x.map_or("—".into(), f);
                 Row::new(vec![
                     (i + 1).to_string(),
                     format!("{:.1} ± {:.1}", e.mean, e.std),
                     e.score().map_or("—".into(), |x| format!("{x:.1}")),
+                    opt(q.and_then(|q| q.flip_rate), &|x| {
+                        format!("{:.1}", 100.0 * x)
+                    }),
+                    opt(q.and_then(|q| q.prior_vs_return), &|x| format!("{x:+.2}")),
+                    opt(q.and_then(|q| q.advantage_vs_return), &|x| {
+                        format!("{x:+.2}")
+                    }),
                 ])
             })
             .collect();
@@ -866,8 +875,10 @@ impl Component for Training {
         f.render_widget(
             titled(
                 rows,
-                &[6, 18, 10],
-                &["round", "return", heading],
+                &[6, 18, 10, 7, 8, 8],
+                // Issue 21's round instruments: label flip rate against the true returns,
+                // Spearman ρ of the prior mean and of A(τ) with the true returns.
+                &["round", "return", heading, "flip %", "ρ prior", "ρ A"],
                 format!(
                     " evaluations (BC reference {}) ",
                     run.inputs

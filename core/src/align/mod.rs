@@ -71,6 +71,7 @@ pub mod instruments;
 pub mod loss;
 pub mod method;
 pub mod protocol;
+pub mod quality;
 pub mod scaling;
 pub mod terms;
 pub mod train;

@@ -86,6 +86,9 @@ pub struct RoundResult {
     pub priors: Vec<(f64, f64)>,
     /// Implicit advantage A(τ) per segment after the round.
     pub advantages: Vec<f64>,
+    /// The running Ā estimate at the round's end (`abar = "ema"`; absent in older runs).
+    #[serde(default)]
+    pub abar_running: Option<f64>,
     /// Per pair of the round.
     pub margins: Vec<PairResult>,
     /// Evaluation in MuJoCo after the round, when asked for.
@@ -295,6 +298,7 @@ pub fn run_protocol_from(
                 vec![]
             },
             advantages: adv,
+            abar_running: al.abar_running(),
             margins,
             eval,
         };

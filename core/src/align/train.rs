@@ -186,6 +186,11 @@ impl Aligner {
         }
     }
 
+    /// The running Ā estimate (`abar = "ema"`; `None` before the round's first step).
+    pub fn abar_running(&self) -> Option<f64> {
+        self.abar.value()
+    }
+
     /// The segment windows being aligned on.
     pub fn data(&self) -> &SegmentWindows {
         &self.data

@@ -212,6 +212,16 @@ pub fn round_evals(dir: &Path) -> Vec<EvalSummary> {
         .collect()
 }
 
+/// Round instruments of rounds 0, 1, … (`rounds/r<k>/quality.json`) as far as they exist.
+pub fn round_qualities(dir: &Path) -> Vec<crate::align::quality::RoundQuality> {
+    (0..)
+        .map_while(|r| {
+            let b = std::fs::read(dir.join(format!("rounds/r{r}/quality.json"))).ok()?;
+            serde_json::from_slice(&b).ok()
+        })
+        .collect()
+}
+
 /// What `config.toml` says about a run: its inputs and planned size.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RunInputs {

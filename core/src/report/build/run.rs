@@ -10,6 +10,50 @@ use crate::report::{Report, ReportError};
 use crate::run::follow::{read_metrics, read_round};
 use crate::run::pipeline::{TrainConfig, TrainResult};
 
+/// Issue 21's round instruments as text cells (no "best" to mark in bold).
+fn instruments_table(method: &str, q: &[crate::align::quality::RoundQuality]) -> Table {
+    let f = |x: Option<f64>, d: usize| x.map_or("–".into(), |v| format!("{v:.d$}"));
+    let rows = q
+        .iter()
+        .enumerate()
+        .map(|(r, q)| {
+            vec![
+                Cell::Text(r.to_string()),
+                Cell::Text(f(q.flip_rate.map(|x| 100.0 * x), 1)),
+                Cell::Text(f(q.prior_vs_next_share, 2)),
+                Cell::Text(f(q.prior_vs_return, 2)),
+                Cell::Text(match (q.prior_strength_mean, q.prior_strength_sd) {
+                    (Some(m), Some(s)) => format!("{m:.1} ± {s:.1}"),
+                    _ => "–".into(),
+                }),
+                Cell::Text(f(q.advantage_vs_return, 2)),
+                Cell::Text(format!("{:.3}", q.abar_exact)),
+                Cell::Text(f(q.abar_running, 3)),
+            ]
+        })
+        .collect();
+    Table {
+        name: "round_instruments".into(),
+        caption: format!(
+            "{method} round instruments: label flip rate against the true returns (%), Spearman ρ of the prior mean with the next round's vote shares and with the true returns, prior strength α+β (mean ± sd over segments), Spearman ρ of A(τ) with the true returns, exact Ā over the set vs the running estimate"
+        ),
+        header: [
+            "round",
+            "flip %",
+            "ρ prior, next votes",
+            "ρ prior, return",
+            "α+β",
+            "ρ A, return",
+            "Ā exact",
+            "Ā running",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows,
+        decimals: 2,
+    }
+}
+
 /// The report of one alignment run.
 pub fn run(dir: &Path) -> Result<Report, ReportError> {
     let text = read_text(&dir.join("config.toml"))?;
@@ -256,13 +300,17 @@ pub fn run(dir: &Path) -> Result<Report, ReportError> {
             ]
         })
         .collect();
-    let tables = vec![Table {
+    let mut tables = vec![Table {
         name: "rounds".into(),
         caption: format!("{} per round: return (± std over episodes), normalised score, share of pairs whose margin contradicts the votes", res.method),
         header: vec!["round".into(), "return".into(), "normalised".into(), "contradicting".into()],
         rows,
         decimals: 1,
     }];
+    let quality = crate::run::follow::round_qualities(dir);
+    if !quality.is_empty() {
+        tables.push(instruments_table(&res.method, &quality));
+    }
     let mut inputs = vec![
         dir.join("config.toml"),
         dir.join("results.json"),

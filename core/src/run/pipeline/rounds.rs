@@ -14,6 +14,7 @@ use super::prior;
 use super::reference::{reference, reference_key, reference_rollouts};
 use super::settings::{env_of, TrainConfig};
 use crate::align::protocol::{run_protocol_from, Event, Resume, RoundResult};
+use crate::align::quality::{round_quality, RoundInputs};
 use crate::align::train::Reference;
 use crate::data::prefs::PreferenceSet;
 use crate::io::{sha256_file, write_atomic};
@@ -128,6 +129,11 @@ pub fn train_rounds(
         of: total,
     });
     let t0 = std::time::Instant::now();
+    // Ground truth for the round instruments, when the labelled data has rewards.
+    let returns = crate::diagnostics::posteriors::segment_returns(&set, &store)
+        .ok()
+        .flatten();
+    let set_rounds = set.rounds();
     let mut io_err: Option<crate::io::ReadError> = None;
     let mut on_event = |e: Event<'_>| {
         let res: crate::io::ReadResult<()> = (|| {
@@ -185,6 +191,19 @@ pub fn train_rounds(
                     ema,
                 } => {
                     write_round(&run, &set, r)?;
+                    let q = round_quality(&RoundInputs {
+                        set: &set,
+                        round: set_rounds[r.round],
+                        next: set_rounds.get(r.round + 1).copied(),
+                        returns: returns.as_deref(),
+                        priors: &r.priors,
+                        advantages: &r.advantages,
+                        abar_running: r.abar_running,
+                        ties: cfg.align.ties,
+                    });
+                    let p = run.path.join(format!("rounds/r{}/quality.json", r.round));
+                    write_atomic(&p, &serde_json::to_vec_pretty(&q).expect("serialisable"))
+                        .map_err(|e| crate::io::ReadError::io(&p, e))?;
                     let save = |name: &str, policy: &Reference| {
                         let ck = run
                             .path
