@@ -174,7 +174,7 @@ fn run_dir(dir: &Path) {
         if r == 0 {
             std::fs::write(
                 d.join("quality.json"),
-                r#"{"flip_rate":0.1,"prior_vs_next_share":null,"prior_vs_return":0.62,"prior_strength_mean":17.5,"prior_strength_sd":2.0,"advantage_vs_return":-0.05,"abar_exact":0.1,"abar_running":0.12}"#,
+                r#"{"flip_rate":0.1,"prior_vs_next_share":null,"prior_vs_return":0.62,"prior_strength_mean":17.5,"prior_strength_sd":2.0,"advantage_vs_return":-0.05,"abar_exact":0.1,"abar_running":0.12,"bc_loss_policy":0.0712,"bc_loss_reference":0.0655,"bc_loss_held_out":true}"#,
             )
             .unwrap();
         }

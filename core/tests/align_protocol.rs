@@ -374,3 +374,50 @@ fn ema_of_theta_averages_the_live_weights_without_changing_them() {
     }
     assert_ne!(params(&avg.policy()), params(&avg.live()));
 }
+
+/// Drift: the reference against itself has no drift, exactly; after alignment steps the
+/// policy's held-out BC loss differs from the reference's; the sample avoids labelled rows
+/// and says so, falling back to all windows (and saying that) when every row is labelled.
+#[test]
+fn drift_compares_bc_losses_on_held_out_windows() {
+    use uapa_core::align::drift::{bc_losses, covered_rows, held_out};
+    let (store, set) = fixture();
+    let bc = BcConfig::new()
+        .with_steps(40)
+        .with_warmup(4)
+        .with_hidden(32);
+    let pol = train_bc(&store, &bc, |_, _| {});
+    let reference = Reference::Diffusion(pol.clone());
+    let covered = covered_rows(&set, &store);
+    let share = covered.iter().filter(|&&c| c).count() as f64 / covered.len() as f64;
+    assert!(share > 0.0 && share < 1.0, "labelled share {share}");
+    let h = held_out(&store, &reference, Some(&covered), 64, 3);
+    assert!(h.held_out);
+    let (a, b) = bc_losses(&reference, &reference, &h, 5);
+    assert_eq!(a, b);
+    assert!(a.is_finite() && a > 0.0);
+    let all = vec![true; store.len()];
+    assert!(!held_out(&store, &reference, Some(&all), 64, 3).held_out);
+    let data = SegmentWindows::build(&set, &store, &pol.obs_norm, &pol.act_norm, 8, 2, 4).unwrap();
+    let mut al = Aligner::new(
+        reference.clone(),
+        data,
+        quick().with_method(Method::DiffCpl),
+    );
+    let pairs: Vec<(usize, usize, f32)> = set
+        .pairs
+        .iter()
+        .map(|p| (p.a as usize, p.b as usize, 1.0))
+        .collect();
+    for _ in 0..10 {
+        al.train_step(&pairs).unwrap();
+    }
+    let (p, r) = bc_losses(&al.policy(), &reference, &h, 5);
+    assert_eq!(
+        r, a,
+        "the reference's loss is the same sample, steps and noise"
+    );
+    assert!(p.is_finite() && p != r, "policy {p} vs reference {r}");
+    // Same seeds, same numbers.
+    assert_eq!(bc_losses(&al.policy(), &reference, &h, 5), (p, r));
+}

@@ -867,6 +867,10 @@ impl Component for Training {
                     opt(q.and_then(|q| q.advantage_vs_return), &|x| {
                         format!("{x:+.2}")
                     }),
+                    opt(
+                        q.and_then(|q| Some(q.bc_loss_policy? - q.bc_loss_reference?)),
+                        &|x| format!("{x:+.4}"),
+                    ),
                 ])
             })
             .collect();
@@ -875,10 +879,13 @@ impl Component for Training {
         f.render_widget(
             titled(
                 rows,
-                &[6, 18, 10, 7, 8, 8],
+                &[6, 18, 10, 7, 8, 8, 8],
                 // Issue 21's round instruments: label flip rate against the true returns,
-                // Spearman ρ of the prior mean and of A(τ) with the true returns.
-                &["round", "return", heading, "flip %", "ρ prior", "ρ A"],
+                // Spearman ρ of the prior mean and of A(τ) with the true returns, drift (the
+                // policy's held-out BC loss minus the reference's).
+                &[
+                    "round", "return", heading, "flip %", "ρ prior", "ρ A", "drift",
+                ],
                 format!(
                     " evaluations (BC reference {}) ",
                     run.inputs

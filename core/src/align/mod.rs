@@ -67,6 +67,7 @@
 //! - The learning rate restarts (warm-up + cosine) every round.
 
 pub mod data;
+pub mod drift;
 pub mod instruments;
 pub mod loss;
 pub mod method;

@@ -37,6 +37,16 @@ pub struct RoundQuality {
     pub abar_exact: f64,
     /// The running Ā estimate at the round's end (`abar = "ema"` only).
     pub abar_running: Option<f64>,
+    /// Drift: the evaluated policy's BC loss on held-out dataset windows
+    /// ([`super::drift`]), filled in by the pipeline.
+    #[serde(default)]
+    pub bc_loss_policy: Option<f64>,
+    /// The reference's BC loss on the same windows, steps and noise.
+    #[serde(default)]
+    pub bc_loss_reference: Option<f64>,
+    /// Whether those windows avoid every labelled time step.
+    #[serde(default)]
+    pub bc_loss_held_out: Option<bool>,
 }
 
 /// What [`round_quality`] reads.
@@ -120,6 +130,7 @@ pub fn round_quality(i: &RoundInputs<'_>) -> RoundQuality {
         advantage_vs_return,
         abar_exact,
         abar_running: i.abar_running,
+        ..RoundQuality::default()
     }
 }
 

@@ -29,13 +29,17 @@ fn instruments_table(method: &str, q: &[crate::align::quality::RoundQuality]) ->
                 Cell::Text(f(q.advantage_vs_return, 2)),
                 Cell::Text(format!("{:.3}", q.abar_exact)),
                 Cell::Text(f(q.abar_running, 3)),
+                Cell::Text(match (q.bc_loss_policy, q.bc_loss_reference) {
+                    (Some(p), Some(r)) => format!("{p:.4} vs {r:.4}"),
+                    _ => "–".into(),
+                }),
             ]
         })
         .collect();
     Table {
         name: "round_instruments".into(),
         caption: format!(
-            "{method} round instruments: label flip rate against the true returns (%), Spearman ρ of the prior mean with the next round's vote shares and with the true returns, prior strength α+β (mean ± sd over segments), Spearman ρ of A(τ) with the true returns, exact Ā over the set vs the running estimate"
+            "{method} round instruments: label flip rate against the true returns (%), Spearman ρ of the prior mean with the next round's vote shares and with the true returns, prior strength α+β (mean ± sd over segments), Spearman ρ of A(τ) with the true returns, exact Ā over the set vs the running estimate, drift: the evaluated policy's BC loss on held-out dataset windows vs the reference's"
         ),
         header: [
             "round",
@@ -46,6 +50,7 @@ fn instruments_table(method: &str, q: &[crate::align::quality::RoundQuality]) ->
             "ρ A, return",
             "Ā exact",
             "Ā running",
+            "BC loss policy vs reference",
         ]
         .map(String::from)
         .to_vec(),

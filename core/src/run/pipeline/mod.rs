@@ -29,7 +29,7 @@
 //! | `rounds/r<k>/segments.csv` | per segment: `segment,start,len,alpha,beta,advantage` |
 //! | `rounds/r<k>/pairs.csv` | per pair of the round: `pair,first,second,y,margin,contradicts` |
 //! | `rounds/r<k>/eval.json` | evaluation after round k |
-//! | `rounds/r<k>/quality.json` | the round's instruments ([`crate::align::quality::RoundQuality`]): `flip_rate` (labels against the true returns), `prior_vs_next_share`, `prior_vs_return` (Spearman ρ of the prior mean), `prior_strength_mean`/`_sd` (α+β), `advantage_vs_return`, `abar_exact` vs `abar_running`; `null` where an input is missing |
+//! | `rounds/r<k>/quality.json` | the round's instruments ([`crate::align::quality::RoundQuality`]): `flip_rate` (labels against the true returns), `prior_vs_next_share`, `prior_vs_return` (Spearman ρ of the prior mean), `prior_strength_mean`/`_sd` (α+β), `advantage_vs_return`, `abar_exact` vs `abar_running`, drift: `bc_loss_policy` vs `bc_loss_reference` (BC loss of the evaluated policy and of the reference on 256 held-out dataset windows, same steps and noise; `bc_loss_held_out`: whether they avoid every labelled step); `null` where an input is missing |
 //! | `rounds/r<k>/result.json` | the round's [`crate::align::protocol::RoundResult`], written last: it marks the round finished |
 //! | `checkpoints/theta-r<k>.bpk` | θ's live weights after round k (resumes continue from them) |
 //! | `checkpoints/theta-ema-r<k>.bpk` | with `align.ema`: the moving average of θ, the evaluated policy |

@@ -21,6 +21,9 @@ use crate::io::{sha256_file, write_atomic};
 use crate::policy::segments::SegmentWindows;
 use crate::run::dir::{Metric, RunDir, Status};
 
+/// Held-out dataset windows the drift instrument evaluates every round.
+const DRIFT_WINDOWS: usize = 256;
+
 /// [`train`](super::train), stopping after `stop_after` more rounds when given (for time-sliced jobs);
 /// `None` is returned when rounds remain.
 pub fn train_rounds(
@@ -57,6 +60,14 @@ pub fn train_rounds(
         work,
         progress,
     )?;
+    // Drift is measured on dataset windows no labelled segment covers (all of them when the
+    // labels are on rollouts), the same sample, steps and noise every round.
+    let covered = own_labels
+        .as_ref()
+        .map(|(set, _)| crate::align::drift::covered_rows(set, &store));
+    let drift_sample =
+        crate::align::drift::held_out(&store, &reference, covered.as_deref(), DRIFT_WINDOWS, seed);
+    let drift_reference = reference.clone();
     // The trajectories that are labelled and aligned on: the data, or (the paper's protocol
     // for manipulation) rollouts of the reference trained on it.
     let (store, data_path, data_sha, set, label_paths) = match own_labels {
@@ -191,7 +202,7 @@ pub fn train_rounds(
                     ema,
                 } => {
                     write_round(&run, &set, r)?;
-                    let q = round_quality(&RoundInputs {
+                    let mut q = round_quality(&RoundInputs {
                         set: &set,
                         round: set_rounds[r.round],
                         next: set_rounds.get(r.round + 1).copied(),
@@ -201,6 +212,14 @@ pub fn train_rounds(
                         abar_running: r.abar_running,
                         ties: cfg.align.ties,
                     });
+                    let (lp, lr) = crate::align::drift::bc_losses(
+                        ema.unwrap_or(theta),
+                        &drift_reference,
+                        &drift_sample,
+                        seed,
+                    );
+                    (q.bc_loss_policy, q.bc_loss_reference) = (Some(lp), Some(lr));
+                    q.bc_loss_held_out = Some(drift_sample.held_out);
                     let p = run.path.join(format!("rounds/r{}/quality.json", r.round));
                     write_atomic(&p, &serde_json::to_vec_pretty(&q).expect("serialisable"))
                         .map_err(|e| crate::io::ReadError::io(&p, e))?;
