@@ -81,7 +81,7 @@ fn elbo_training_reaches_the_conjugate_posteriors() {
     let (net, losses) = train_prior(net, &data, &won, &lost, &tc);
     assert!(losses.iter().all(|l| l.is_finite()));
     assert!(losses[2900..].iter().sum::<f32>() < losses[..100].iter().sum::<f32>());
-    for (s, (a, b)) in predict_prior(&net, &data).into_iter().enumerate() {
+    for (s, (a, b)) in predict_prior(&net, &data, 0).into_iter().enumerate() {
         let (w, l) = record[classes[s]];
         let (ta, tb) = (1.0 + w, 1.0 + l);
         let (mean, tmean) = (a / (a + b), ta / (ta + tb));

@@ -4,7 +4,8 @@
 use std::path::Path;
 
 use uapa_core::report::{self, build, Format};
-use uapa_core::run::experiment::{mean_std, run_experiment, ExperimentConfig};
+use uapa_core::run::experiment::{run_experiment, ExperimentConfig};
+use uapa_core::run::tables::mean_std;
 
 fn quick_experiment(dir: &Path) {
     let base = std::fs::read_to_string(

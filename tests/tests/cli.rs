@@ -1085,3 +1085,54 @@ fn experiment_runs_on_a_real_single_node_slurm() {
         "{script}"
     );
 }
+
+/// The study's smoke preset: every protocol and alignment option of issue 21 as a variant
+/// runs end to end (data, labels, reference, prior, rounds), each cell writes its round
+/// instruments, and the table has one row per method and variant.
+#[test]
+fn study_smoke_preset_runs_every_option_as_a_variant() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("smoke");
+    let preset = repo().join("presets/study-smoke.toml");
+    let o = run(&[
+        "experiment",
+        "--config",
+        preset.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let cfg: toml::Table = toml::from_str(&std::fs::read_to_string(&preset).unwrap()).unwrap();
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    let mut cells = 0;
+    for v in cfg["variants"].as_array().unwrap() {
+        let name = v["name"].as_str().unwrap();
+        let methods: Vec<&str> = match v.get("methods") {
+            Some(m) => m
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_str().unwrap())
+                .collect(),
+            None => vec!["diff-uapa", "diff-cpl"],
+        };
+        for m in methods {
+            assert!(
+                md.contains(&format!("| {m}/{name} |")),
+                "no row {m}/{name} in\n{md}"
+            );
+            let cell = out.join(format!("cells/{m}-{name}-reversal_0.2_0.5-s0"));
+            assert!(cell.join("results.json").exists(), "{}", cell.display());
+            assert!(cell.join("rounds/r1/quality.json").exists());
+            cells += 1;
+        }
+    }
+    assert!(cells >= 14, "{cells} cells");
+    // The EMA variant checkpoints its average; the others do not.
+    assert!(out
+        .join("cells/diff-uapa-ema-reversal_0.2_0.5-s0/checkpoints/theta-ema-r1.bpk")
+        .exists());
+    assert!(!out
+        .join("cells/diff-uapa-paper-reversal_0.2_0.5-s0/checkpoints/theta-ema-r1.bpk")
+        .exists());
+}

@@ -208,6 +208,11 @@ pub struct AlignConfig {
     /// Prior model: layers (Table 7: 1 for D4RL).
     #[config(default = 1)]
     pub prior_layers: usize,
+    /// Prior model: tokens a segment gets at most (0: one per step). Whole-episode segments
+    /// (`label.unit = "trajectory"`) of ~1000 steps make full attention slow on a CPU; with
+    /// a budget they are read at every ⌈len / budget⌉-th step. Not in the paper.
+    #[config(default = 0)]
+    pub prior_max_tokens: usize,
     /// Seed of batches, noise and prior weights.
     #[config(default = 42)]
     pub seed: u64,

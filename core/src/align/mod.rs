@@ -35,7 +35,9 @@
 //!   "trajectory"` (`uapa label --unit`) makes each episode one segment of the set, in ~2·pairs
 //!   / episodes pairs, cut into windows at the stride by the loss. The default `"segment"`
 //!   draws two random windows per pair, so ~99 % of segments sit in one pair and a prior only
-//!   repeats its own pair's votes. Tested in `core/tests/generation.rs`.
+//!   repeats its own pair's votes. Tested in `core/tests/generation.rs`. Whole episodes are
+//!   long for the prior's transformer: `prior_max_tokens` reads a segment at every
+//!   ⌈len / budget⌉-th step (0, the default: every step; tested in `prior/model.rs`).
 //! - **The reference** is BC on the whole dataset (the preference segments are a subset of
 //!   it); Algorithm 1 says BC on D_pref.
 //! - **Baselines.** Diffusion-DPO uses the per-window mean of the error differences,

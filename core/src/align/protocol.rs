@@ -147,9 +147,14 @@ pub fn estimate_prior(
                 .with_steps(cfg.prior_steps)
                 .with_batch(cfg.prior_batch)
                 .with_lr(cfg.prior_lr)
-                .with_seed(cfg.seed ^ ((round as u64) << 8));
+                .with_seed(cfg.seed ^ ((round as u64) << 8))
+                .with_max_tokens(cfg.prior_max_tokens);
             let (net, losses) = train_prior(net, data, &won, &lost, &tc);
-            (predict_prior(&net, data), Some(net), losses)
+            (
+                predict_prior(&net, data, cfg.prior_max_tokens),
+                Some(net),
+                losses,
+            )
         }
         PriorKind::Comparator => {
             let rounds: Vec<u16> = match cfg.variant {

@@ -8,7 +8,7 @@ use crate::data::prefs::PreferenceSet;
 use crate::data::store::TrajectoryStore;
 
 /// Windows of every segment of a set, normalised.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct SegmentWindows {
     /// Segments S.
     pub segments: usize,

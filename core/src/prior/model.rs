@@ -134,6 +134,10 @@ pub struct PriorTrainConfig {
     /// Seed of weights and batches.
     #[config(default = 42)]
     pub seed: u64,
+    /// Tokens a segment gets at most (0: one per step): longer segments are read at every
+    /// k-th step, k = ⌈len / max_tokens⌉, as [`predict_prior`] must read them too.
+    #[config(default = 0)]
+    pub max_tokens: usize,
 }
 
 /// Trains f_ξ to maximise the mean ELBO of the segments with votes (won, lost per segment),
@@ -161,7 +165,7 @@ pub fn train_prior(
         let ids: Vec<usize> = (0..cfg.batch.min(voted.len()))
             .map(|_| voted[rng.random_range(0..voted.len())])
             .collect();
-        let (x, lens) = steps_batch(data, &ids, &device);
+        let (x, lens) = steps_batch(data, &ids, cfg.max_tokens, &device);
         let (a, b) = model.forward(x, &lens);
         let w = vec_tensor(ids.iter().map(|&s| won[s] as f32).collect(), &device);
         let l = vec_tensor(ids.iter().map(|&s| lost[s] as f32).collect(), &device);
@@ -173,13 +177,18 @@ pub fn train_prior(
     (model.valid(), losses)
 }
 
-/// (α, β) of every segment, in batches.
-pub fn predict_prior(net: &BetaPriorNet, data: &SegmentWindows) -> Vec<(f64, f64)> {
+/// (α, β) of every segment, in batches, each read with at most `max_tokens` tokens (0: one
+/// per step; the value the net was trained with).
+pub fn predict_prior(
+    net: &BetaPriorNet,
+    data: &SegmentWindows,
+    max_tokens: usize,
+) -> Vec<(f64, f64)> {
     let device = crate::policy::backend::device();
     let mut out = Vec::with_capacity(data.segments);
     let ids: Vec<usize> = (0..data.segments).collect();
     for chunk in ids.chunks(256) {
-        let (x, lens) = steps_batch(data, chunk, &device);
+        let (x, lens) = steps_batch(data, chunk, max_tokens, &device);
         let (a, b) = net.forward(x, &lens);
         let a: Vec<f32> = a.into_data().try_to_vec().expect("f32");
         let b: Vec<f32> = b.into_data().try_to_vec().expect("f32");
@@ -193,20 +202,85 @@ fn vec_tensor(v: Vec<f32>, device: &Device) -> Tensor<1> {
     Tensor::from_data(TensorData::new(v, [n]), device)
 }
 
-/// The step features of segments `ids`, cut to their longest length.
+/// Every how many steps a segment of `len` steps is read to fit `max_tokens` (0: all).
+pub fn token_stride(len: usize, max_tokens: usize) -> usize {
+    if max_tokens == 0 || len <= max_tokens {
+        1
+    } else {
+        len.div_ceil(max_tokens)
+    }
+}
+
+/// The step features of segments `ids` (each read at its [`token_stride`]), zero-padded to
+/// the longest; a segment's tokens never depend on the batch it is in.
 ///
-/// Shapes: → (`[B, L, O + A]`, B lengths).
-fn steps_batch(data: &SegmentWindows, ids: &[usize], device: &Device) -> (Tensor<3>, Vec<usize>) {
+/// Shapes: → (`[B, L, O + A]`, B token counts).
+fn steps_batch(
+    data: &SegmentWindows,
+    ids: &[usize],
+    max_tokens: usize,
+    device: &Device,
+) -> (Tensor<3>, Vec<usize>) {
     let f = data.obs_dim + data.act_dim;
-    let lens: Vec<usize> = ids.iter().map(|&s| data.lens[s]).collect();
+    let strides: Vec<usize> = ids
+        .iter()
+        .map(|&s| token_stride(data.lens[s], max_tokens))
+        .collect();
+    let lens: Vec<usize> = ids
+        .iter()
+        .zip(&strides)
+        .map(|(&s, &k)| data.lens[s].div_ceil(k))
+        .collect();
     let l = lens.iter().copied().max().unwrap_or(1);
-    let mut v = Vec::with_capacity(ids.len() * l * f);
-    for &s in ids {
+    let mut v = vec![0.0; ids.len() * l * f];
+    for (i, (&s, &k)) in ids.iter().zip(&strides).enumerate() {
         let base = s * data.max_len * f;
-        v.extend_from_slice(&data.steps[base..base + l * f]);
+        for t in 0..lens[i] {
+            let src = base + t * k * f;
+            v[(i * l + t) * f..(i * l + t + 1) * f].copy_from_slice(&data.steps[src..src + f]);
+        }
     }
     (
         Tensor::from_data(TensorData::new(v, [ids.len(), l, f]), device),
         lens,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_token_budget_reads_every_kth_step_whatever_the_batch() {
+        assert_eq!(token_stride(100, 0), 1);
+        assert_eq!(token_stride(32, 32), 1);
+        assert_eq!(token_stride(100, 32), 4); // 25 tokens
+        assert_eq!(token_stride(1000, 64), 16); // 63 tokens
+                                                // Two segments of 10 and 4 steps, one feature each, the value = the step index.
+        let mut steps: Vec<f32> = (0..10).map(|t| t as f32).collect();
+        steps.extend((0..10).map(|t| if t < 4 { 100.0 + t as f32 } else { 0.0 }));
+        let data = SegmentWindows {
+            steps,
+            lens: vec![10, 4],
+            max_len: 10,
+            obs_dim: 1,
+            act_dim: 0,
+            segments: 2,
+            ..SegmentWindows::default()
+        };
+        let device = crate::policy::backend::device();
+        let vals = |ids: &[usize]| -> (Vec<f32>, Vec<usize>) {
+            let (x, lens) = steps_batch(&data, ids, 4, &device);
+            (x.into_data().try_to_vec().unwrap(), lens)
+        };
+        // Segment 0 at stride 3: steps 0, 3, 6, 9; segment 1 fits the budget.
+        assert_eq!(vals(&[0]), (vec![0.0, 3.0, 6.0, 9.0], vec![4]));
+        assert_eq!(
+            vals(&[1, 0]),
+            (
+                vec![100.0, 101.0, 102.0, 103.0, 0.0, 3.0, 6.0, 9.0],
+                vec![4, 4]
+            )
+        );
+    }
 }

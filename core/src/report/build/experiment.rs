@@ -6,9 +6,10 @@ use super::parts::{pointwise, read_text, reversal_rate};
 use crate::report::figure::{Figure, Plot, Series};
 use crate::report::table::{Cell, Table};
 use crate::report::{Report, ReportError};
-use crate::run::experiment::{mean_std, read_result, ExperimentConfig};
+use crate::run::experiment::{read_result, ExperimentConfig};
 use crate::run::follow::read_metrics;
 use crate::run::pipeline::TrainResult;
+use crate::run::tables::mean_std;
 
 /// The report of an experiment folder: the results table, method comparison, noise
 /// sensitivity, return per round and training curves.
@@ -35,8 +36,9 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
     let mut noises = Vec::new();
     let mut seeds = Vec::new();
     for (c, _, _) in &done {
-        if !methods.contains(&c.method) {
-            methods.push(c.method);
+        // One arm per method, or per method and variant when the grid has variants.
+        if !methods.contains(&c.arm()) {
+            methods.push(c.arm());
         }
         if !noises.contains(&c.noise) {
             noises.push(c.noise.clone());
@@ -45,13 +47,13 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
             seeds.push(c.seed);
         }
     }
-    let of = |m, n: &str| -> Vec<&(crate::run::experiment::Cell, TrainResult, PathBuf)> {
+    let of = |m: &str, n: &str| -> Vec<&(crate::run::experiment::Cell, TrainResult, PathBuf)> {
         done.iter()
-            .filter(|(c, _, _)| c.method == m && c.noise == n)
+            .filter(|(c, _, _)| c.arm() == m && c.noise == n)
             .collect()
     };
     let last = |v: &Vec<f64>| v.last().copied().unwrap_or(f64::NAN);
-    let stat = |m, n: &str, f: &dyn Fn(&TrainResult) -> f64| {
+    let stat = |m: &str, n: &str, f: &dyn Fn(&TrainResult) -> f64| {
         let xs: Vec<f64> = of(m, n)
             .iter()
             .map(|x| f(&x.1))
@@ -79,9 +81,9 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
             categories: noises.clone(),
             series: methods
                 .iter()
-                .map(|&m| {
+                .map(|m| {
                     (
-                        m.name().to_string(),
+                        m.clone(),
                         noises
                             .iter()
                             .map(|n| {
@@ -104,7 +106,7 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
             plot: Plot::Lines {
                 series: methods
                     .iter()
-                    .map(|&m| {
+                    .map(|m| {
                         let pts: Vec<(f64, f64, f64)> = noises
                             .iter()
                             .zip(&rates)
@@ -114,7 +116,7 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
                             })
                             .collect();
                         Series {
-                            name: m.name().into(),
+                            name: m.clone(),
                             points: pts.iter().map(|p| (p.0, p.1)).collect(),
                             band: Some(pts.iter().map(|p| p.2).collect()),
                         }
@@ -159,11 +161,11 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
         plot: Plot::Lines {
             series: methods
                 .iter()
-                .map(|&m| {
+                .map(|m| {
                     let runs: Vec<Vec<f64>> = of(m, n0).iter().map(|x| per_round(&x.1)).collect();
                     let pw = pointwise(&runs);
                     Series {
-                        name: m.name().into(),
+                        name: m.clone(),
                         points: pw
                             .iter()
                             .enumerate()
@@ -188,7 +190,7 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
         plot: Plot::Lines {
             series: methods
                 .iter()
-                .map(|&m| {
+                .map(|m| {
                     let runs: Vec<Vec<(f64, f64)>> = of(m, n0)
                         .iter()
                         .map(|x| {
@@ -204,7 +206,7 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
                         .collect();
                     let pw = pointwise(&ys);
                     Series {
-                        name: m.name().into(),
+                        name: m.clone(),
                         points: runs
                             .first()
                             .map(|r| r.iter().zip(&pw).map(|(p, s)| (p.0, s.0)).collect())
@@ -225,8 +227,8 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
         header: header.clone(),
         rows: methods
             .iter()
-            .map(|&m| {
-                let mut row = vec![Cell::Text(m.name().into())];
+            .map(|m| {
+                let mut row = vec![Cell::Text(m.clone())];
                 row.extend(noises.iter().map(|n| match stat(m, n, f) {
                     Some((mean, std, n)) => Cell::Stat { mean, std, n },
                     None => Cell::Empty,
@@ -278,7 +280,7 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
             done.len(),
             methods
                 .iter()
-                .map(|m| m.name())
+                .map(String::as_str)
                 .collect::<Vec<_>>()
                 .join(", "),
             noises.join(", "),

@@ -6,7 +6,7 @@ use std::path::Path;
 use crate::diagnostics::beta::BetaPosterior;
 use crate::report::figure::{Figure, Plot, Series};
 use crate::report::ReportError;
-use crate::run::experiment::mean_std;
+use crate::run::tables::mean_std;
 
 pub(super) fn read_text(p: &Path) -> Result<String, ReportError> {
     std::fs::read_to_string(p).map_err(|e| crate::io::ReadError::io(p, e).into())

@@ -1,0 +1,166 @@
+//! Variants of an experiment: named sets of settings laid over the base config, one more
+//! axis of the grid beside methods, noise settings and seeds. A study that changes one
+//! factor at a time around a protocol lists one variant per level:
+//!
+//! ```toml
+//! [[variants]]
+//! name = "paper"                       # the base config as it is
+//!
+//! [[variants]]
+//! name = "prior-w0.25"
+//! methods = ["diff-uapa"]              # only these methods (default: all of the grid)
+//! align = { prior_weight = 0.25 }
+//!
+//! [[variants]]
+//! name = "all-groups"
+//! data = { label = { scheme = "all-groups" } }
+//! ```
+//!
+//! Every key besides `name` and `methods` is a table of train-config settings, merged key by key into
+//! the base (a key the train config does not have is an error naming it). Variants that
+//! change only `[align]` share the data, labels and references of the base.
+
+use serde::{Deserialize, Serialize};
+
+use crate::run::pipeline::TrainConfig;
+
+/// One variant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Variant {
+    /// Its name in cell folders and tables: letters, digits, `.`, `_` and `-`.
+    pub name: String,
+    /// The methods it applies to (empty: every method of the grid); a prior setting, say,
+    /// need not rerun Diff-CPL, which has no prior.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub methods: Vec<String>,
+    /// Settings laid over the base config.
+    #[serde(flatten)]
+    pub settings: toml::Table,
+}
+
+/// Lays `user` over `base`, key by key (tables merged, other values replaced, new keys
+/// added: the train config's own deserialisation then refuses the unknown ones).
+fn merge(base: &mut toml::Table, user: &toml::Table) {
+    for (k, v) in user {
+        match (base.get_mut(k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(u)) => merge(b, u),
+            // Integers are accepted where the base has a float (`prior_weight = 1`).
+            (Some(slot @ toml::Value::Float(_)), toml::Value::Integer(i)) => {
+                *slot = toml::Value::Float(*i as f64)
+            }
+            (Some(slot), v) => *slot = v.clone(),
+            (None, v) => {
+                base.insert(k.clone(), v.clone());
+            }
+        }
+    }
+}
+
+impl Variant {
+    /// Checks the name (it becomes part of a folder name).
+    pub fn check_name(&self) -> Result<(), String> {
+        let ok = !self.name.is_empty()
+            && self
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'));
+        if ok {
+            Ok(())
+        } else {
+            Err(format!(
+                "variant name `{}`: use letters, digits, `.`, `_` and `-` only (it names the cells' folders)",
+                self.name
+            ))
+        }
+    }
+
+    /// `base` with this variant's settings laid over it, checked as `uapa train` checks a
+    /// config; errors name the variant.
+    pub fn apply(&self, base: &TrainConfig) -> Result<TrainConfig, String> {
+        self.check_name()?;
+        let bad = |e: String| format!("variant `{}`: {e}", self.name);
+        let mut table = match toml::Value::try_from(base) {
+            Ok(toml::Value::Table(t)) => t,
+            Ok(_) => return Err(bad("the base config is not a table".into())),
+            Err(e) => return Err(bad(e.to_string())),
+        };
+        crate::run::config::check_finite(&toml::Value::Table(self.settings.clone()))
+            .map_err(bad)?;
+        merge(&mut table, &self.settings);
+        let cfg: TrainConfig = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| bad(e.to_string()))?;
+        cfg.check().map_err(bad)?;
+        Ok(cfg)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn base() -> TrainConfig {
+        toml::from_str("[data]\nenv = \"hopper\"\n[align]\nsteps = 30\n").unwrap()
+    }
+
+    fn variant(text: &str) -> Variant {
+        toml::from_str(text).unwrap()
+    }
+
+    #[test]
+    fn settings_are_laid_over_the_base_and_bad_ones_named() {
+        let v = variant("name = \"w\"\nalign = { prior_weight = 0, ema = true }\n");
+        let c = v.apply(&base()).unwrap();
+        assert_eq!(c.align.prior_weight, 0.0);
+        assert!(c.align.ema);
+        assert_eq!(c.align.steps, 30, "the base's other settings stay");
+        let plain = variant("name = \"paper\"").apply(&base()).unwrap();
+        assert_eq!(plain, base());
+        let e = variant("name = \"x\"\nalign = { prior_wieght = 1 }")
+            .apply(&base())
+            .unwrap_err();
+        assert!(
+            e.contains("variant `x`") && e.contains("prior_wieght"),
+            "{e}"
+        );
+        let e = variant("name = \"x\"\nalign = { loser_weight = 3 }")
+            .apply(&base())
+            .unwrap_err();
+        assert!(e.contains("align.loser_weight"), "{e}");
+        let e = variant("name = \"a b\"").apply(&base()).unwrap_err();
+        assert!(e.contains("letters, digits"), "{e}");
+    }
+
+    #[test]
+    fn a_grid_with_variants_names_its_cells_and_arms() {
+        use crate::run::experiment::ExperimentConfig;
+        let text = "methods = [\"diff-uapa\", \"diff-cpl\"]\nseeds = [0, 1]\n\
+                    [data]\nenv = \"hopper\"\n\
+                    [[variants]]\nname = \"paper\"\n\
+                    [[variants]]\nname = \"w0.25\"\nmethods = [\"diff-uapa\"]\n\
+                    align = { prior_weight = 0.25 }\n";
+        let cfg: ExperimentConfig = toml::from_str(text).unwrap();
+        let cells = cfg.cells().unwrap();
+        let names: Vec<String> = cells.iter().map(|c| c.name()).collect();
+        assert_eq!(names.len(), 6, "the second variant is Diff-UAPA's only");
+        assert_eq!(names[0], "diff-uapa-paper-reversal_0.2_0.5-s0");
+        assert_eq!(names[3], "diff-uapa-w0.25-reversal_0.2_0.5-s1");
+        assert_eq!(cells[3].arm(), "diff-uapa/w0.25");
+        assert_eq!(cells[3].config.align.prior_weight, 0.25);
+        assert_eq!(cells[0].config.align.prior_weight, 1.0);
+        assert_eq!(
+            cells[3].config.align.seed, 1,
+            "the grid's seed still applies"
+        );
+        // The resolved config keeps its variants; a name listed twice is refused.
+        let again: ExperimentConfig = toml::from_str(&toml::to_string(&cfg).unwrap()).unwrap();
+        assert_eq!(again, cfg);
+        let twice = format!("{text}[[variants]]\nname = \"paper\"\n");
+        let cfg: ExperimentConfig = toml::from_str(&twice).unwrap();
+        assert!(cfg
+            .cells()
+            .unwrap_err()
+            .to_string()
+            .contains("listed twice"));
+    }
+}
