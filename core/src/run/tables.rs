@@ -124,6 +124,132 @@ pub fn markdown_table(rows: &[CellResult]) -> String {
     s
 }
 
+/// Mean and two-sided 95 % Student-t interval of `x` (None below two values).
+pub fn mean_ci95(x: &[f64]) -> Option<(f64, f64, f64)> {
+    use statrs::distribution::{ContinuousCDF, StudentsT};
+    if x.len() < 2 {
+        return None;
+    }
+    let (m, sd) = mean_std(x);
+    let t = StudentsT::new(0.0, 1.0, (x.len() - 1) as f64)
+        .ok()?
+        .inverse_cdf(0.975);
+    let h = t * sd / (x.len() as f64).sqrt();
+    Some((m, m - h, m + h))
+}
+
+/// A cell's final score in the units of the differences: success % for manipulation, the
+/// episode return otherwise; and its BC reference's.
+fn final_and_reference(r: &CellResult) -> (f64, f64) {
+    let last = |v: &Vec<f64>| v.last().copied().unwrap_or(f64::NAN);
+    if r.result.success.is_empty() {
+        (
+            last(&r.result.returns),
+            r.result.reference_return.unwrap_or(f64::NAN),
+        )
+    } else {
+        (
+            100.0 * last(&r.result.success),
+            100.0 * r.result.reference_success.unwrap_or(f64::NAN),
+        )
+    }
+}
+
+/// The differences a study discusses, paired by seed, each with its 95 % t-interval: every
+/// arm against its own BC reference, and Diff-UAPA against Diff-CPL of the same variant (or,
+/// for a variant only Diff-UAPA runs, against Diff-CPL of the grid's first variant).
+pub fn differences(rows: &[CellResult]) -> String {
+    use crate::align::method::Method;
+    let units = if rows.iter().any(|r| !r.result.success.is_empty()) {
+        "success percentage points"
+    } else {
+        "episode return"
+    };
+    let fmt = |d: &[f64]| match mean_ci95(d) {
+        Some((m, lo, hi)) => format!("{m:+.1} | [{lo:+.1}, {hi:+.1}] | {}", d.len()),
+        None => format!(
+            "{} | – | {}",
+            d.first().map_or("–".into(), |m| format!("{m:+.1}")),
+            d.len()
+        ),
+    };
+    let mut arms: Vec<(String, String)> = Vec::new();
+    for r in rows {
+        let k = (r.cell.arm(), r.cell.noise.clone());
+        if !arms.contains(&k) {
+            arms.push(k);
+        }
+    }
+    let mut s = format!(
+        "## Differences (paired by seed, {units}, 95 % t-interval)\n\n\
+         | arm | noise | final − BC reference | 95 % interval | seeds |\n|---|---|---|---|---|\n"
+    );
+    for (arm, noise) in &arms {
+        let d: Vec<f64> = rows
+            .iter()
+            .filter(|r| &r.cell.arm() == arm && &r.cell.noise == noise)
+            .map(|r| {
+                let (f, b) = final_and_reference(r);
+                f - b
+            })
+            .filter(|v| v.is_finite())
+            .collect();
+        s.push_str(&format!("| {arm} | {noise} | {} |\n", fmt(&d)));
+    }
+    let first_variant = rows.iter().find_map(|r| r.cell.variant.clone());
+    let mut pairs = String::new();
+    for (arm, noise) in &arms {
+        let Some(u) = rows
+            .iter()
+            .find(|r| &r.cell.arm() == arm && r.cell.method == Method::DiffUapa)
+        else {
+            continue;
+        };
+        let same = |v: &Option<String>| {
+            rows.iter().any(|r| {
+                r.cell.method == Method::DiffCpl && &r.cell.variant == v && &r.cell.noise == noise
+            })
+        };
+        let against = if same(&u.cell.variant) {
+            u.cell.variant.clone()
+        } else if same(&first_variant) {
+            first_variant.clone()
+        } else {
+            continue;
+        };
+        let score = |m: Method, v: &Option<String>, seed: u64| {
+            rows.iter()
+                .find(|r| {
+                    r.cell.method == m
+                        && &r.cell.variant == v
+                        && &r.cell.noise == noise
+                        && r.cell.seed == seed
+                })
+                .map(|r| final_and_reference(r).0)
+        };
+        let d: Vec<f64> = rows
+            .iter()
+            .filter(|r| &r.cell.arm() == arm && &r.cell.noise == noise)
+            .filter_map(|r| {
+                Some(final_and_reference(r).0 - score(Method::DiffCpl, &against, r.cell.seed)?)
+            })
+            .filter(|v| v.is_finite())
+            .collect();
+        let cpl = match &against {
+            Some(v) => format!("diff-cpl/{v}"),
+            None => "diff-cpl".into(),
+        };
+        pairs.push_str(&format!("| {arm} − {cpl} | {noise} | {} |\n", fmt(&d)));
+    }
+    if !pairs.is_empty() {
+        s.push_str(
+            "\n| difference | noise | mean | 95 % interval | seeds |\n|---|---|---|---|---|\n",
+        );
+        s.push_str(&pairs);
+    }
+    s
+}
+
 /// Writes `results.parquet`, `results.csv` and `results.md`, each atomically.
 pub fn write_tables(dir: &Path, rows: &[CellResult]) -> Result<(), PipelineError> {
     let mut df = cell_frame(rows).map_err(|e| PipelineError::Config(e.to_string()))?;
@@ -149,8 +275,9 @@ pub fn write_tables(dir: &Path, rows: &[CellResult]) -> Result<(), PipelineError
     };
     let md = format!(
         "# Results\n\n{what} (diffusion or Gaussian-mixture policy, as the method uses) for \
-         comparison.\n\n{}",
-        markdown_table(rows)
+         comparison.\n\n{}\n{}",
+        markdown_table(rows),
+        differences(rows)
     );
     let p = dir.join("results.md");
     crate::io::write_atomic(&p, md.as_bytes()).map_err(|e| crate::io::ReadError::io(&p, e))?;
@@ -187,6 +314,40 @@ mod tests {
                 contradicting: vec![0.1; success.len()],
             },
         }
+    }
+
+    #[test]
+    fn differences_are_paired_by_seed_with_t_intervals() {
+        // By hand: differences 1, 2, 3 → mean 2, sd 1, t(0.975; 2) = 4.302653 → ± 2.484.
+        let (m, lo, hi) = mean_ci95(&[1.0, 2.0, 3.0]).unwrap();
+        assert_eq!(m, 2.0);
+        assert!(
+            (hi - m - 4.302_652_7 / 3f64.sqrt()).abs() < 1e-6 && (m - lo - (hi - m)).abs() < 1e-12
+        );
+        assert!(mean_ci95(&[1.0]).is_none());
+        // UAPA 60/80/70 % vs CPL 50/50/40 % on seeds 42–44: +10, +30, +30 points.
+        let rows = vec![
+            row(Method::DiffUapa, 42, &[0.6], 0.4),
+            row(Method::DiffUapa, 43, &[0.8], 0.3),
+            row(Method::DiffUapa, 44, &[0.7], 0.5),
+            row(Method::DiffCpl, 42, &[0.5], 0.4),
+            row(Method::DiffCpl, 43, &[0.5], 0.3),
+            row(Method::DiffCpl, 44, &[0.4], 0.5),
+        ];
+        let t = differences(&rows);
+        let (m, lo, hi) = mean_ci95(&[10.0, 30.0, 30.0]).unwrap();
+        let want = format!(
+            "| diff-uapa − diff-cpl | reversal:0.2:0.5 | {m:+.1} | [{lo:+.1}, {hi:+.1}] | 3 |"
+        );
+        assert!(t.contains(&want), "{want} not in\n{t}");
+        // Against the references 40/30/50 %: +20, +50, +20.
+        let (m, lo, hi) = mean_ci95(&[20.0, 50.0, 20.0]).unwrap();
+        assert!(
+            t.contains(&format!(
+                "| diff-uapa | reversal:0.2:0.5 | {m:+.1} | [{lo:+.1}, {hi:+.1}] | 3 |"
+            )),
+            "{t}"
+        );
     }
 
     #[test]
