@@ -194,6 +194,32 @@ fn experiment_and_run_reports_are_valid_exact_and_deterministic() {
             .unwrap();
         assert!(row.contains(&want), "{row} lacks {want}");
     }
+    // The paired difference Diff-UAPA − Diff-CPL in return, from the cells' results.
+    let final_return = |m: &str, s: u64| -> f64 {
+        let p = exp.join(format!("cells/{m}-reversal_0.2_0.5-s{s}/results.json"));
+        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap();
+        v["returns"]
+            .as_array()
+            .unwrap()
+            .last()
+            .unwrap()
+            .as_f64()
+            .unwrap()
+    };
+    let d: Vec<f64> = [42, 43]
+        .iter()
+        .map(|&s| final_return("diff-uapa", s) - final_return("diff-cpl", s))
+        .collect();
+    let t = rep
+        .tables
+        .iter()
+        .find(|t| t.name == "differences_cpl")
+        .expect("a differences_cpl table");
+    let want = format!("{:+.1}", (d[0] + d[1]) / 2.0);
+    assert_eq!(t.rows[0][2], uapa_core::report::table::Cell::Text(want));
+    for name in ["differences_reference", "instruments"] {
+        assert!(rep.tables.iter().any(|t| t.name == name), "no {name} table");
+    }
     let tex = std::fs::read_to_string(out.join("tables/normalised.tex")).unwrap();
     assert!(
         tex.contains("\\toprule") && tex.contains("\\textbf{"),

@@ -155,24 +155,26 @@ fn final_and_reference(r: &CellResult) -> (f64, f64) {
     }
 }
 
-/// The differences a study discusses, paired by seed, each with its 95 % t-interval: every
-/// arm against its own BC reference, and Diff-UAPA against Diff-CPL of the same variant (or,
-/// for a variant only Diff-UAPA runs, against Diff-CPL of the grid's first variant).
-pub fn differences(rows: &[CellResult]) -> String {
+/// One difference of [`differences`]: what minus what, its noise setting, and over the
+/// seeds both have: the mean and its 95 % t-interval (`None` below two seeds).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Difference {
+    /// "arm − BC reference" or "diff-uapa/v − diff-cpl/w".
+    pub label: String,
+    /// Noise setting.
+    pub noise: String,
+    /// The paired differences, one per seed.
+    pub values: Vec<f64>,
+    /// Mean, lower and upper end of the 95 % interval.
+    pub ci: Option<(f64, f64, f64)>,
+}
+
+/// The differences a study discusses, paired by seed (success percentage points for
+/// manipulation, episode return otherwise): every arm against its own BC reference, then
+/// Diff-UAPA against Diff-CPL of the same variant (or, for a variant only Diff-UAPA runs,
+/// against Diff-CPL of the grid's first variant).
+pub fn differences(rows: &[CellResult]) -> (Vec<Difference>, Vec<Difference>) {
     use crate::align::method::Method;
-    let units = if rows.iter().any(|r| !r.result.success.is_empty()) {
-        "success percentage points"
-    } else {
-        "episode return"
-    };
-    let fmt = |d: &[f64]| match mean_ci95(d) {
-        Some((m, lo, hi)) => format!("{m:+.1} | [{lo:+.1}, {hi:+.1}] | {}", d.len()),
-        None => format!(
-            "{} | – | {}",
-            d.first().map_or("–".into(), |m| format!("{m:+.1}")),
-            d.len()
-        ),
-    };
     let mut arms: Vec<(String, String)> = Vec::new();
     for r in rows {
         let k = (r.cell.arm(), r.cell.noise.clone());
@@ -180,10 +182,13 @@ pub fn differences(rows: &[CellResult]) -> String {
             arms.push(k);
         }
     }
-    let mut s = format!(
-        "## Differences (paired by seed, {units}, 95 % t-interval)\n\n\
-         | arm | noise | final − BC reference | 95 % interval | seeds |\n|---|---|---|---|---|\n"
-    );
+    let diff = |label: String, noise: &str, values: Vec<f64>| Difference {
+        label,
+        noise: noise.into(),
+        ci: mean_ci95(&values),
+        values,
+    };
+    let mut vs_reference = Vec::new();
     for (arm, noise) in &arms {
         let d: Vec<f64> = rows
             .iter()
@@ -194,10 +199,10 @@ pub fn differences(rows: &[CellResult]) -> String {
             })
             .filter(|v| v.is_finite())
             .collect();
-        s.push_str(&format!("| {arm} | {noise} | {} |\n", fmt(&d)));
+        vs_reference.push(diff(format!("{arm} − BC reference"), noise, d));
     }
     let first_variant = rows.iter().find_map(|r| r.cell.variant.clone());
-    let mut pairs = String::new();
+    let mut vs_cpl = Vec::new();
     for (arm, noise) in &arms {
         let Some(u) = rows
             .iter()
@@ -205,23 +210,23 @@ pub fn differences(rows: &[CellResult]) -> String {
         else {
             continue;
         };
-        let same = |v: &Option<String>| {
+        let runs = |v: &Option<String>| {
             rows.iter().any(|r| {
                 r.cell.method == Method::DiffCpl && &r.cell.variant == v && &r.cell.noise == noise
             })
         };
-        let against = if same(&u.cell.variant) {
+        let against = if runs(&u.cell.variant) {
             u.cell.variant.clone()
-        } else if same(&first_variant) {
+        } else if runs(&first_variant) {
             first_variant.clone()
         } else {
             continue;
         };
-        let score = |m: Method, v: &Option<String>, seed: u64| {
+        let cpl_score = |seed: u64| {
             rows.iter()
                 .find(|r| {
-                    r.cell.method == m
-                        && &r.cell.variant == v
+                    r.cell.method == Method::DiffCpl
+                        && r.cell.variant == against
                         && &r.cell.noise == noise
                         && r.cell.seed == seed
                 })
@@ -230,22 +235,55 @@ pub fn differences(rows: &[CellResult]) -> String {
         let d: Vec<f64> = rows
             .iter()
             .filter(|r| &r.cell.arm() == arm && &r.cell.noise == noise)
-            .filter_map(|r| {
-                Some(final_and_reference(r).0 - score(Method::DiffCpl, &against, r.cell.seed)?)
-            })
+            .filter_map(|r| Some(final_and_reference(r).0 - cpl_score(r.cell.seed)?))
             .filter(|v| v.is_finite())
             .collect();
         let cpl = match &against {
             Some(v) => format!("diff-cpl/{v}"),
             None => "diff-cpl".into(),
         };
-        pairs.push_str(&format!("| {arm} − {cpl} | {noise} | {} |\n", fmt(&d)));
+        vs_cpl.push(diff(format!("{arm} − {cpl}"), noise, d));
     }
-    if !pairs.is_empty() {
-        s.push_str(
-            "\n| difference | noise | mean | 95 % interval | seeds |\n|---|---|---|---|---|\n",
-        );
-        s.push_str(&pairs);
+    (vs_reference, vs_cpl)
+}
+
+/// The unit [`differences`] are in for these rows.
+pub fn difference_units(rows: &[CellResult]) -> &'static str {
+    if rows.iter().any(|r| !r.result.success.is_empty()) {
+        "success percentage points"
+    } else {
+        "episode return"
+    }
+}
+
+/// [`differences`] as Markdown tables.
+pub fn differences_markdown(rows: &[CellResult]) -> String {
+    let (vs_reference, vs_cpl) = differences(rows);
+    let line = |d: &Difference| match d.ci {
+        Some((m, lo, hi)) => format!(
+            "| {} | {} | {m:+.1} | [{lo:+.1}, {hi:+.1}] | {} |\n",
+            d.label,
+            d.noise,
+            d.values.len()
+        ),
+        None => format!(
+            "| {} | {} | {} | – | {} |\n",
+            d.label,
+            d.noise,
+            d.values.first().map_or("–".into(), |m| format!("{m:+.1}")),
+            d.values.len()
+        ),
+    };
+    let head = "| difference | noise | mean | 95 % interval | seeds |\n|---|---|---|---|---|\n";
+    let mut s = format!(
+        "## Differences (paired by seed, {}, 95 % t-interval)\n\n{head}",
+        difference_units(rows)
+    );
+    s.extend(vs_reference.iter().map(line));
+    if !vs_cpl.is_empty() {
+        s.push('\n');
+        s.push_str(head);
+        s.extend(vs_cpl.iter().map(line));
     }
     s
 }
@@ -277,7 +315,7 @@ pub fn write_tables(dir: &Path, rows: &[CellResult]) -> Result<(), PipelineError
         "# Results\n\n{what} (diffusion or Gaussian-mixture policy, as the method uses) for \
          comparison.\n\n{}\n{}",
         markdown_table(rows),
-        differences(rows)
+        differences_markdown(rows)
     );
     let p = dir.join("results.md");
     crate::io::write_atomic(&p, md.as_bytes()).map_err(|e| crate::io::ReadError::io(&p, e))?;
@@ -334,7 +372,7 @@ mod tests {
             row(Method::DiffCpl, 43, &[0.5], 0.3),
             row(Method::DiffCpl, 44, &[0.4], 0.5),
         ];
-        let t = differences(&rows);
+        let t = differences_markdown(&rows);
         let (m, lo, hi) = mean_ci95(&[10.0, 30.0, 30.0]).unwrap();
         let want = format!(
             "| diff-uapa − diff-cpl | reversal:0.2:0.5 | {m:+.1} | [{lo:+.1}, {hi:+.1}] | 3 |"
@@ -344,7 +382,7 @@ mod tests {
         let (m, lo, hi) = mean_ci95(&[20.0, 50.0, 20.0]).unwrap();
         assert!(
             t.contains(&format!(
-                "| diff-uapa | reversal:0.2:0.5 | {m:+.1} | [{lo:+.1}, {hi:+.1}] | 3 |"
+                "| diff-uapa − BC reference | reversal:0.2:0.5 | {m:+.1} | [{lo:+.1}, {hi:+.1}] | 3 |"
             )),
             "{t}"
         );

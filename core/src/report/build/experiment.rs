@@ -238,7 +238,7 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
             .collect(),
         decimals,
     };
-    let tables = vec![
+    let mut tables = vec![
         table(
             "normalised",
             &format!("Final {score} after the last round, mean ± std over seeds (best in bold)"),
@@ -267,6 +267,9 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
             )
         },
     ];
+    // What a study reads beside the results: paired differences and the instruments.
+    tables.extend(super::study::difference_tables(&done));
+    tables.extend(super::study::instruments_table(&done));
     let mut inputs = vec![dir.join("experiment.toml")];
     inputs.extend(done.iter().map(|x| x.2.join("results.json")));
     Ok(Report {

@@ -1,11 +1,12 @@
 //! Building a [`Report`] from an experiment folder, an alignment run or a preference set:
 //! one module per input ([`experiment()`], [`run()`], [`prefs()`]), the pieces they share in
-//! `parts`.
+//! `parts`, a study's differences and instruments in `study`.
 
 mod experiment;
 mod parts;
 mod prefs;
 mod run;
+mod study;
 
 use std::path::{Path, PathBuf};
 
