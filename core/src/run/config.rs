@@ -148,7 +148,14 @@ mod preset_tests {
                 toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
             assert!(!exp.cells().unwrap().is_empty());
             let mut t: toml::Table = toml::from_str(&text).unwrap();
-            for k in ["methods", "seeds", "noise", "slurm", "variants"] {
+            for k in [
+                "methods",
+                "seeds",
+                "noise",
+                "slurm",
+                "variants",
+                "method_settings",
+            ] {
                 t.remove(k);
             }
             let _: crate::run::pipeline::TrainConfig = toml::Value::Table(t)

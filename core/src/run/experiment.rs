@@ -40,6 +40,10 @@ pub struct ExperimentConfig {
     /// [`crate::run::variants`]); empty: the base config only.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub variants: Vec<Variant>,
+    /// Settings of one method laid over the base config before any variant (e.g. the
+    /// learning rate its tuning chose): `[method_settings.diff-cpl] align = { lr = 3e-4 }`.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub method_settings: std::collections::BTreeMap<String, toml::Table>,
     /// Resources of each cell under `--backend slurm`.
     #[serde(default)]
     pub slurm: crate::run::slurm::SlurmSettings,
@@ -64,36 +68,58 @@ impl ExperimentConfig {
         } else {
             self.noise.iter().cloned().map(Some).collect()
         };
-        let mut bases: Vec<(Option<String>, TrainConfig, &[String])> = Vec::new();
+        let mut seen: Vec<&str> = Vec::new();
         for v in &self.variants {
-            if bases
-                .iter()
-                .any(|(n, ..)| n.as_deref() == Some(v.name.as_str()))
-            {
+            if seen.contains(&v.name.as_str()) {
                 return Err(PipelineError::Config(format!(
                     "variant `{}` is listed twice",
                     v.name
                 )));
             }
+            seen.push(&v.name);
             if let Some(m) = v.methods.iter().find(|m| !self.methods.contains(m)) {
                 return Err(PipelineError::Config(format!(
                     "variant `{}` names method `{m}`, which the grid's `methods` do not list",
                     v.name
                 )));
             }
-            let c = v.apply(&self.base).map_err(PipelineError::Config)?;
-            bases.push((Some(v.name.clone()), c, &v.methods));
         }
-        if bases.is_empty() {
-            bases.push((None, self.base.clone(), &[]));
+        if let Some(m) = self
+            .method_settings
+            .keys()
+            .find(|m| !self.methods.contains(m))
+        {
+            return Err(PipelineError::Config(format!(
+                "`method_settings.{m}`: the grid's `methods` do not list `{m}`"
+            )));
         }
         let mut out = Vec::new();
         for m in &self.methods {
             let method: Method = m.parse().map_err(PipelineError::Config)?;
-            let mine = bases
+            // The method's own settings (e.g. its tuned learning rate), then each variant.
+            let own = match self.method_settings.get(m) {
+                Some(t) => Variant {
+                    name: m.clone(),
+                    methods: vec![],
+                    settings: t.clone(),
+                }
+                .apply(&self.base)
+                .map_err(|e| PipelineError::Config(format!("method_settings: {e}")))?,
+                None => self.base.clone(),
+            };
+            let mut mine: Vec<(Option<String>, TrainConfig)> = Vec::new();
+            for v in self
+                .variants
                 .iter()
-                .filter(|(_, _, only)| only.is_empty() || only.contains(m));
-            for (variant, base, _) in mine {
+                .filter(|v| v.methods.is_empty() || v.methods.contains(m))
+            {
+                let c = v.apply(&own).map_err(PipelineError::Config)?;
+                mine.push((Some(v.name.clone()), c));
+            }
+            if self.variants.is_empty() {
+                mine.push((None, own));
+            }
+            for (variant, base) in &mine {
                 for n in &noises {
                     for &seed in &self.seeds {
                         let mut c = base.clone();

@@ -155,6 +155,23 @@ mod tests {
         // The resolved config keeps its variants; a name listed twice is refused.
         let again: ExperimentConfig = toml::from_str(&toml::to_string(&cfg).unwrap()).unwrap();
         assert_eq!(again, cfg);
+        // A method's own settings apply to all its cells, under the variants' settings.
+        let tuned = format!(
+            "{text}[method_settings.diff-cpl]\nalign = {{ lr = 3e-4, prior_weight = 0.5 }}\n"
+        );
+        let cells = toml::from_str::<ExperimentConfig>(&tuned)
+            .unwrap()
+            .cells()
+            .unwrap();
+        assert_eq!(cells[4].arm(), "diff-cpl/paper");
+        assert_eq!(cells[4].config.align.lr, 3e-4);
+        assert_eq!(cells[0].config.align.lr, 1e-4, "Diff-UAPA keeps the base's");
+        let unknown = format!("{text}[method_settings.dpo]\nalign = {{ lr = 3e-4 }}\n");
+        let e = toml::from_str::<ExperimentConfig>(&unknown)
+            .unwrap()
+            .cells()
+            .unwrap_err();
+        assert!(e.to_string().contains("method_settings.dpo"), "{e}");
         let twice = format!("{text}[[variants]]\nname = \"paper\"\n");
         let cfg: ExperimentConfig = toml::from_str(&twice).unwrap();
         assert!(cfg

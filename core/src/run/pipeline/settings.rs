@@ -166,13 +166,20 @@ pub struct TrainConfig {
 
 impl TrainConfig {
     /// Reads a train config (or an experiment config, whose grid keys `methods`, `seeds`,
-    /// `noise`, `variants` and `slurm` are left out) from a TOML file.
+    /// `noise`, `variants`, `method_settings` and `slurm` are left out) from a TOML file.
     pub fn from_file(path: &Path) -> Result<Self, PipelineError> {
         let text = std::fs::read_to_string(path).map_err(|e| crate::io::ReadError::io(path, e))?;
         let bad = |e: String| PipelineError::Config(format!("{}: {e}", path.display()));
         let mut table: toml::Table =
             toml::from_str(&text).map_err(|e| bad(format!("not TOML: {e}")))?;
-        for k in ["methods", "seeds", "noise", "slurm", "variants"] {
+        for k in [
+            "methods",
+            "seeds",
+            "noise",
+            "slurm",
+            "variants",
+            "method_settings",
+        ] {
             table.remove(k);
         }
         let table = toml::Value::Table(table);
