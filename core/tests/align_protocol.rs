@@ -314,13 +314,17 @@ fn params(p: &Reference) -> Vec<f32> {
     f.0
 }
 
-/// `align.ema`: the optimisation is untouched (θ's live weights are the same with and
-/// without it), the evaluated policy is the average ema ← d·ema + (1 − d)·θ with BC's
-/// schedule d(k) (d(0) = 0: after one step it is θ itself), and it differs from θ after
-/// more steps.
-#[test]
-fn ema_of_theta_averages_the_live_weights_without_changing_them() {
-    use uapa_core::policy::ema::ema_decay;
+/// A small aligned-on setting: the fixture, a 40-step BC reference, its segment windows and
+/// every pair labelled for its first segment.
+struct Small {
+    store: TrajectoryStore,
+    set: PreferenceSet,
+    pol: uapa_core::policy::bc::DiffusionPolicy,
+    data: SegmentWindows,
+    pairs: Vec<(usize, usize, f32)>,
+}
+
+fn small() -> Small {
     let (store, set) = fixture();
     let bc = BcConfig::new()
         .with_steps(40)
@@ -328,11 +332,30 @@ fn ema_of_theta_averages_the_live_weights_without_changing_them() {
         .with_hidden(32);
     let pol = train_bc(&store, &bc, |_, _| {});
     let data = SegmentWindows::build(&set, &store, &pol.obs_norm, &pol.act_norm, 8, 2, 4).unwrap();
-    let pairs: Vec<(usize, usize, f32)> = set
+    let pairs = set
         .pairs
         .iter()
         .map(|p| (p.a as usize, p.b as usize, 1.0))
         .collect();
+    Small {
+        store,
+        set,
+        pol,
+        data,
+        pairs,
+    }
+}
+
+/// `align.ema`: the optimisation is untouched (θ's live weights are the same with and
+/// without it), the evaluated policy is the average ema ← d·ema + (1 − d)·θ with BC's
+/// schedule d(k) (d(0) = 0: after one step it is θ itself), and it differs from θ after
+/// more steps.
+#[test]
+fn ema_of_theta_averages_the_live_weights_without_changing_them() {
+    use uapa_core::policy::ema::ema_decay;
+    let Small {
+        pol, data, pairs, ..
+    } = small();
     let cfg = quick().with_method(Method::DiffCpl);
     let mut plain = Aligner::new(Reference::Diffusion(pol.clone()), data.clone(), cfg.clone());
     let mut avg = Aligner::new(
@@ -381,12 +404,13 @@ fn ema_of_theta_averages_the_live_weights_without_changing_them() {
 #[test]
 fn drift_compares_bc_losses_on_held_out_windows() {
     use uapa_core::align::drift::{bc_losses, covered_rows, held_out};
-    let (store, set) = fixture();
-    let bc = BcConfig::new()
-        .with_steps(40)
-        .with_warmup(4)
-        .with_hidden(32);
-    let pol = train_bc(&store, &bc, |_, _| {});
+    let Small {
+        store,
+        set,
+        pol,
+        data,
+        pairs,
+    } = small();
     let reference = Reference::Diffusion(pol.clone());
     let covered = covered_rows(&set, &store);
     let share = covered.iter().filter(|&&c| c).count() as f64 / covered.len() as f64;
@@ -398,17 +422,11 @@ fn drift_compares_bc_losses_on_held_out_windows() {
     assert!(a.is_finite() && a > 0.0);
     let all = vec![true; store.len()];
     assert!(!held_out(&store, &reference, Some(&all), 64, 3).held_out);
-    let data = SegmentWindows::build(&set, &store, &pol.obs_norm, &pol.act_norm, 8, 2, 4).unwrap();
     let mut al = Aligner::new(
         reference.clone(),
         data,
         quick().with_method(Method::DiffCpl),
     );
-    let pairs: Vec<(usize, usize, f32)> = set
-        .pairs
-        .iter()
-        .map(|p| (p.a as usize, p.b as usize, 1.0))
-        .collect();
     for _ in 0..10 {
         al.train_step(&pairs).unwrap();
     }

@@ -64,6 +64,15 @@ fn png_size(path: &Path) -> (u32, u32) {
     (info.width, info.height)
 }
 
+/// The last value of `key` (a per-round list) in a cell's `results.json`.
+fn final_value(exp: &Path, method: &str, seed: u64, key: &str) -> f64 {
+    let p = exp.join(format!(
+        "cells/{method}-reversal_0.2_0.5-s{seed}/results.json"
+    ));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap();
+    v[key].as_array().unwrap().last().unwrap().as_f64().unwrap()
+}
+
 #[test]
 fn experiment_and_run_reports_are_valid_exact_and_deterministic() {
     if let Err(e) = uapa_core::report::font::locate() {
@@ -173,18 +182,7 @@ fn experiment_and_run_reports_are_valid_exact_and_deterministic() {
     for m in ["diff-uapa", "diff-cpl"] {
         let xs: Vec<f64> = [42, 43]
             .iter()
-            .map(|s| {
-                let p = exp.join(format!("cells/{m}-reversal_0.2_0.5-s{s}/results.json"));
-                let v: serde_json::Value =
-                    serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap();
-                v["normalised"]
-                    .as_array()
-                    .unwrap()
-                    .last()
-                    .unwrap()
-                    .as_f64()
-                    .unwrap()
-            })
+            .map(|&s| final_value(&exp, m, s, "normalised"))
             .collect();
         let (mean, sd) = mean_std(&xs);
         let want = format!("{mean:.1} ± {sd:.1}");
@@ -195,17 +193,7 @@ fn experiment_and_run_reports_are_valid_exact_and_deterministic() {
         assert!(row.contains(&want), "{row} lacks {want}");
     }
     // The paired difference Diff-UAPA − Diff-CPL in return, from the cells' results.
-    let final_return = |m: &str, s: u64| -> f64 {
-        let p = exp.join(format!("cells/{m}-reversal_0.2_0.5-s{s}/results.json"));
-        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap();
-        v["returns"]
-            .as_array()
-            .unwrap()
-            .last()
-            .unwrap()
-            .as_f64()
-            .unwrap()
-    };
+    let final_return = |m: &str, s: u64| final_value(&exp, m, s, "returns");
     let d: Vec<f64> = [42, 43]
         .iter()
         .map(|&s| final_return("diff-uapa", s) - final_return("diff-cpl", s))

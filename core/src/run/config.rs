@@ -148,14 +148,7 @@ mod preset_tests {
                 toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
             assert!(!exp.cells().unwrap().is_empty());
             let mut t: toml::Table = toml::from_str(&text).unwrap();
-            for k in [
-                "methods",
-                "seeds",
-                "noise",
-                "slurm",
-                "variants",
-                "method_settings",
-            ] {
+            for k in crate::run::pipeline::GRID_KEYS {
                 t.remove(k);
             }
             let _: crate::run::pipeline::TrainConfig = toml::Value::Table(t)

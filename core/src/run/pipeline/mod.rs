@@ -54,7 +54,9 @@ use labels::preferences_of;
 use reference::reference_key;
 pub use reference::{reference, reference_rollouts};
 pub use rounds::train_rounds;
-pub use settings::{env_of, DataSpec, EvalSettings, GenerateSettings, LabelSettings, TrainConfig};
+pub use settings::{
+    env_of, DataSpec, EvalSettings, GenerateSettings, LabelSettings, TrainConfig, GRID_KEYS,
+};
 
 use crate::io::sha256_file;
 

@@ -18,6 +18,8 @@ use crate::align::quality::{round_quality, RoundInputs};
 use crate::align::train::Reference;
 use crate::data::prefs::PreferenceSet;
 use crate::io::{sha256_file, write_atomic};
+use crate::policy::bc::DiffusionPolicy;
+use crate::policy::gmm::GmmPolicy;
 use crate::policy::segments::SegmentWindows;
 use crate::run::dir::{Metric, RunDir, Status};
 
@@ -303,28 +305,22 @@ fn resume_state(
     let Some(last) = done.len().checked_sub(1) else {
         return Ok(None);
     };
-    let bad = unreadable_checkpoint;
+    fn load<M: Module>(m: &M, ck: &Path) -> Result<M, PipelineError> {
+        m.clone()
+            .try_load_file(ck)
+            .map_err(|e| unreadable_checkpoint(ck, e.to_string()).into())
+    }
     let load = |name: &str| {
         let ck = run.path.join(format!("checkpoints/{name}-r{last}.bpk"));
         Ok::<_, PipelineError>(match reference {
-            Reference::Diffusion(p) => {
-                let mut p = p.clone();
-                p.model = p
-                    .model
-                    .clone()
-                    .try_load_file(&ck)
-                    .map_err(|e| bad(&ck, e.to_string()))?;
-                Reference::Diffusion(p)
-            }
-            Reference::Gmm(p) => {
-                let mut p = p.clone();
-                p.model = p
-                    .model
-                    .clone()
-                    .try_load_file(&ck)
-                    .map_err(|e| bad(&ck, e.to_string()))?;
-                Reference::Gmm(p)
-            }
+            Reference::Diffusion(p) => Reference::Diffusion(DiffusionPolicy {
+                model: load(&p.model, &ck)?,
+                ..p.clone()
+            }),
+            Reference::Gmm(p) => Reference::Gmm(GmmPolicy {
+                model: load(&p.model, &ck)?,
+                ..p.clone()
+            }),
         })
     };
     let theta = load("theta")?;

@@ -134,6 +134,17 @@ impl Default for EvalSettings {
     }
 }
 
+/// The keys of an experiment config that are the grid's, not a train config's: `uapa
+/// train` reads an experiment config without them.
+pub const GRID_KEYS: [&str; 6] = [
+    "methods",
+    "seeds",
+    "noise",
+    "slurm",
+    "variants",
+    "method_settings",
+];
+
 /// Everything `uapa train` needs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -172,14 +183,7 @@ impl TrainConfig {
         let bad = |e: String| PipelineError::Config(format!("{}: {e}", path.display()));
         let mut table: toml::Table =
             toml::from_str(&text).map_err(|e| bad(format!("not TOML: {e}")))?;
-        for k in [
-            "methods",
-            "seeds",
-            "noise",
-            "slurm",
-            "variants",
-            "method_settings",
-        ] {
+        for k in GRID_KEYS {
             table.remove(k);
         }
         let table = toml::Value::Table(table);
