@@ -451,3 +451,25 @@ fn observation_columns_are_labelled_by_their_robomimic_keys() {
     assert!(out.contains("object[0]"), "{out}");
     assert!(!out.contains("obs[ 0]"), "{out}");
 }
+
+#[test]
+fn locomotion_observation_columns_are_labelled_by_their_documented_names() {
+    let mut f = fixture();
+    let app = &mut f.app;
+    let mut st = store();
+    // Hopper's 11 observation dimensions, the task known from the dataset's name.
+    let n = st.observations.rows;
+    let wide: Vec<f32> = (0..n * 11)
+        .map(|i| ((i % 11) as f32 + i as f32 / 97.0).sin())
+        .collect();
+    st.observations = Matrix::new(n, 11, wide).unwrap();
+    st.metadata
+        .insert("name".into(), "hopper-medium-replay-v2".into());
+    app.ws.store = Some(Arc::new(st));
+    key(app, KeyCode::Tab);
+    key(app, KeyCode::Enter);
+    assert!(app.pairs.detail);
+    let out = render(app, 140, 44);
+    assert!(out.contains("rootz[ 0]"), "{out}");
+    assert!(!out.contains("obs[ 0]"), "{out}");
+}

@@ -399,13 +399,28 @@ fn segment_series(ws: &Workspace, s: u32, obs: bool, dim: usize) -> Vec<f64> {
 }
 
 /// The label of an observation (`o`) or action column: by the file's robomimic key when it
-/// names its observation columns (`object[3]`, `r0_eef_pos[0]`), else `obs[ 3]` / `act[ 0]`.
+/// names its observation columns (`object[3]`, `r0_eef_pos[0]`), by the task's documented
+/// observation names for locomotion data (`thigh`, `v_rootx`; the task from the dataset's
+/// name), else `obs[ 3]` / `act[ 0]`.
 fn dim_name(ws: &Workspace, o: bool, d: usize) -> String {
-    let named = ws
-        .store
-        .as_ref()
-        .filter(|_| o)
-        .and_then(|st| st.obs_name(d));
+    let named = ws.store.as_ref().filter(|_| o).and_then(|st| {
+        st.obs_name(d).or_else(|| {
+            let file = ws
+                .dataset_path
+                .as_ref()
+                .and_then(|p| p.file_name())
+                .map(|n| n.to_string_lossy().into_owned());
+            let env = st
+                .metadata
+                .get("name")
+                .cloned()
+                .into_iter()
+                .chain(file)
+                .find_map(|n| uapa_core::envs::EnvKind::from_dataset_name(&n))?;
+            let names = env.obs_names().filter(|n| n.len() == st.obs_dim())?;
+            Some(format!("{}[{d:>2}]", names[d]))
+        })
+    });
     named.unwrap_or_else(|| format!("{}[{d:>2}]", if o { "obs" } else { "act" }))
 }
 

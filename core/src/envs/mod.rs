@@ -249,6 +249,31 @@ impl EnvKind {
         }
     }
 
+    /// The documented names of the observation's dimensions (gymnasium's tables, the
+    /// joints named as in the MuJoCo XML: `qpos` without the root's x, then `qvel`), for
+    /// the locomotion tasks; manipulation files name theirs by robomimic keys instead.
+    pub fn obs_names(self) -> Option<&'static [&'static str]> {
+        const HOPPER: [&str; 11] = [
+            "rootz", "rooty", "thigh", "leg", "foot", "v_rootx", "v_rootz", "v_rooty", "v_thigh",
+            "v_leg", "v_foot",
+        ];
+        const HALFCHEETAH: [&str; 17] = [
+            "rootz", "rooty", "bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot", "v_rootx",
+            "v_rootz", "v_rooty", "v_bthigh", "v_bshin", "v_bfoot", "v_fthigh", "v_fshin",
+            "v_ffoot",
+        ];
+        match self {
+            EnvKind::Hopper => Some(&HOPPER),
+            EnvKind::HalfCheetah => Some(&HALFCHEETAH),
+            _ => None,
+        }
+    }
+
+    /// The task a dataset name starts with (`hopper-medium-replay-v2`, `halfcheetah-…`).
+    pub fn from_dataset_name(name: &str) -> Option<EnvKind> {
+        EnvKind::parse(name.split(['-', '_', '.']).next()?)
+    }
+
     /// The names [`EnvKind::parse`] takes, for messages.
     pub const NAMES: &'static str = "halfcheetah, hopper, lift, can, square, transport or kitchen";
 
@@ -353,5 +378,23 @@ mod tests {
         }
         assert_eq!(EnvKind::parse("FrankaKitchen-v1"), Some(EnvKind::Kitchen));
         assert_eq!(EnvKind::parse("NutAssemblySquare"), Some(EnvKind::Square));
+    }
+
+    #[test]
+    fn locomotion_observations_have_a_documented_name_per_dimension() {
+        // gymnasium's tables: Hopper 11 (qpos 5 + qvel 6), HalfCheetah 17 (8 + 9).
+        assert_eq!(EnvKind::Hopper.obs_names().unwrap().len(), 11);
+        assert_eq!(EnvKind::HalfCheetah.obs_names().unwrap().len(), 17);
+        assert_eq!(EnvKind::HalfCheetah.obs_names().unwrap()[8], "v_rootx");
+        assert!(EnvKind::Lift.obs_names().is_none());
+        assert_eq!(
+            EnvKind::from_dataset_name("hopper-medium-replay-v2.hdf5"),
+            Some(EnvKind::Hopper)
+        );
+        assert_eq!(
+            EnvKind::from_dataset_name("halfcheetah-medium-expert-20000-s42.hdf5"),
+            Some(EnvKind::HalfCheetah)
+        );
+        assert_eq!(EnvKind::from_dataset_name("walker2d-medium-v2"), None);
     }
 }
