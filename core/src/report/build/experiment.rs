@@ -270,6 +270,7 @@ pub fn experiment(dir: &Path) -> Result<Report, ReportError> {
     // What a study reads beside the results: paired differences and the instruments.
     tables.extend(super::study::difference_tables(&done));
     tables.extend(super::study::instruments_table(&done));
+    figures.extend(super::study::difference_figure(&done));
     let mut inputs = vec![dir.join("experiment.toml")];
     inputs.extend(done.iter().map(|x| x.2.join("results.json")));
     Ok(Report {

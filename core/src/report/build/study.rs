@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::report::figure::{Figure, Plot};
 use crate::report::table::{Cell, Table};
 use crate::run::cells::{Cell as GridCell, CellResult};
 use crate::run::follow::round_qualities;
@@ -62,6 +63,50 @@ pub fn difference_tables(done: &[(GridCell, TrainResult, PathBuf)]) -> Vec<Table
         ));
     }
     out
+}
+
+/// Diff-UAPA − Diff-CPL per variant as bars whose whiskers are the 95 % interval (half its
+/// width as the "± std" slot), one bar group per variant; `None` without such pairs.
+pub fn difference_figure(done: &[(GridCell, TrainResult, PathBuf)]) -> Option<Figure> {
+    let rows: Vec<CellResult> = done
+        .iter()
+        .map(|(c, r, _)| CellResult {
+            cell: c.clone(),
+            result: r.clone(),
+        })
+        .collect();
+    let (_, vs_cpl) = differences(&rows);
+    let shown: Vec<&Difference> = vs_cpl.iter().filter(|d| d.ci.is_some()).collect();
+    if shown.is_empty() {
+        return None;
+    }
+    // "diff-uapa/w0.25 − diff-cpl/paper" → "w0.25"; without variants the method pair.
+    let name = |d: &Difference| {
+        d.label
+            .split(" − ")
+            .next()
+            .and_then(|a| a.split_once('/').map(|x| x.1.to_string()))
+            .unwrap_or_else(|| d.label.clone())
+    };
+    Some(Figure {
+        name: "differences_cpl".into(),
+        title: "Diff-UAPA − Diff-CPL, paired by seed (whiskers: 95 % interval)".into(),
+        x_label: "variant".into(),
+        y_label: format!("difference ({})", difference_units(&rows)),
+        plot: Plot::Bars {
+            categories: shown.iter().map(|d| name(d)).collect(),
+            series: vec![(
+                "Diff-UAPA − Diff-CPL".into(),
+                shown
+                    .iter()
+                    .map(|d| {
+                        let (m, lo, hi) = d.ci.expect("filtered");
+                        (m, (hi - lo) / 2.0)
+                    })
+                    .collect(),
+            )],
+        },
+    })
 }
 
 /// Each arm's last-round instruments (`rounds/r<k>/quality.json`), mean ± std over its
