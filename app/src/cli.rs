@@ -154,16 +154,21 @@ Examples:
   uapa train --config presets/paper.toml --dataset hopper-medium-replay-v2.hdf5 \\
       --labels crowdsource_human_labels/hopper-medium-replay-v2_human_labels --out runs/t2")]
     Train(TrainArgs),
-    /// Run a grid of methods × noise settings × seeds and write the results table.
+    /// Run a grid of methods × variants × noise settings × seeds and write the results table.
     #[command(after_help = "\
-The config is a train config plus top-level `methods`, `seeds` and `noise` lists. Shared
+The config is a train config plus top-level `methods`, `seeds` and `noise` lists, optional
+`[[variants]]` (a `name` and settings laid over the base, e.g. `align = { prior_weight =
+0.25 }`, optionally only for some `methods`) and `[method_settings.<method>]` (a method's own
+settings under every variant, e.g. its tuned `align.lr`). Shared
 inputs (data, labels, BC references) are prepared first; then up to --jobs cells run at
 once. A finished cell (its results.json exists) is never recomputed and a half-finished one
 resumes after its last finished round, so rerunning after an interruption finishes only
 what is missing. The tables do not depend on --jobs.
 
-Writes <out>/cells/<method>-<noise>-s<seed>/ (run directories), <out>/shared/ (data, labels,
-BC references) and <out>/results.{parquet,csv,md}.
+Writes <out>/cells/<method>-<noise>-s<seed>/ (run directories; <method>-<variant>-<noise>-s<seed>
+with variants), <out>/shared/ (data, labels, BC references) and
+<out>/results.{parquet,csv,md}; results.md ends with the differences (each arm against its
+BC reference, Diff-UAPA against Diff-CPL) paired by seed with 95 % t-intervals.
 
 With --backend slurm the cells become one `sbatch --array` job (resources from [slurm] in
 the config: partition, time, cpus_per_task, mem, extra), logs in <out>/slurm/logs/;
@@ -172,6 +177,7 @@ builds the tables from what has finished.
 
 Examples:
   uapa experiment --config presets/compare-hopper.toml --out runs/exp --jobs 2
+  uapa experiment --config presets/study-hopper.toml --out runs/study-hopper --jobs 2
   uapa experiment --config presets/paper.toml --out /scratch/exp --backend slurm
   uapa experiment status /scratch/exp
   uapa experiment collect /scratch/exp")]
