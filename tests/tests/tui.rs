@@ -154,7 +154,8 @@ fn open_sort_select_pair_quit_in_a_real_terminal() {
     tmux.keys(&["Down", "Down", "Enter"]);
     let s = tmux.wait_for("pair 2: votes");
     assert!(
-        s.contains("1 · left") && s.contains("2 · right") && s.contains("obs[ 0]"),
+        // Hopper data: the observation rows carry gymnasium's documented names.
+        s.contains("1 · left") && s.contains("2 · right") && s.contains("rootz[ 0]"),
         "{s}"
     );
     // Resize is redrawn, then quit restores the terminal.
