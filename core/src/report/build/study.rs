@@ -11,16 +11,20 @@ use crate::run::follow::round_qualities;
 use crate::run::pipeline::TrainResult;
 use crate::run::tables::{difference_units, differences, mean_std, Difference};
 
-/// The differences of [`differences`] as two tables (`differences_reference`,
-/// `differences_cpl`); text cells, since no column has a "best".
-pub fn difference_tables(done: &[(GridCell, TrainResult, PathBuf)]) -> Vec<Table> {
-    let rows: Vec<CellResult> = done
-        .iter()
+/// The finished cells as the tables' rows.
+fn as_rows(done: &[(GridCell, TrainResult, PathBuf)]) -> Vec<CellResult> {
+    done.iter()
         .map(|(c, r, _)| CellResult {
             cell: c.clone(),
             result: r.clone(),
         })
-        .collect();
+        .collect()
+}
+
+/// The differences of [`differences`] as two tables (`differences_reference`,
+/// `differences_cpl`); text cells, since no column has a "best".
+pub fn difference_tables(done: &[(GridCell, TrainResult, PathBuf)]) -> Vec<Table> {
+    let rows = as_rows(done);
     let units = difference_units(&rows);
     let (vs_reference, vs_cpl) = differences(&rows);
     let table = |name: &str, caption: String, ds: &[Difference]| Table {
@@ -68,13 +72,7 @@ pub fn difference_tables(done: &[(GridCell, TrainResult, PathBuf)]) -> Vec<Table
 /// Diff-UAPA − Diff-CPL per variant as bars whose whiskers are the 95 % interval (half its
 /// width as the "± std" slot), one bar group per variant; `None` without such pairs.
 pub fn difference_figure(done: &[(GridCell, TrainResult, PathBuf)]) -> Option<Figure> {
-    let rows: Vec<CellResult> = done
-        .iter()
-        .map(|(c, r, _)| CellResult {
-            cell: c.clone(),
-            result: r.clone(),
-        })
-        .collect();
+    let rows = as_rows(done);
     let (_, vs_cpl) = differences(&rows);
     let shown: Vec<&Difference> = vs_cpl.iter().filter(|d| d.ci.is_some()).collect();
     if shown.is_empty() {
