@@ -19,13 +19,17 @@ use rand_chacha::ChaCha8Rng;
 use super::train::Reference;
 use crate::data::store::TrajectoryStore;
 use crate::policy::diffusion::ddpm_loss;
-use crate::policy::windows::{windows, Windows};
+use crate::policy::windows::windows;
 use crate::policy::Schedule;
 
-/// A fixed sample of held-out BC windows.
+/// A fixed sample of held-out BC windows (only the sampled ones are kept: the sample lives
+/// as long as the run).
 pub struct HeldOut {
-    data: Windows,
-    picks: Vec<usize>,
+    /// Normalised conditions of the sampled windows, `n · To · O`.
+    obs: Vec<f32>,
+    /// Normalised chunks of the sampled windows, `n · H · A`.
+    act: Vec<f32>,
+    n: usize,
     dims: (usize, usize),
     /// Whether the windows avoid every labelled time step (false: there were none left, and
     /// the sample is drawn from all of them).
@@ -63,13 +67,22 @@ pub fn held_out(
     };
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xD21F7);
     let count = if pool.is_empty() { 0 } else { n };
-    let picks = (0..count)
-        .map(|_| pool[rng.random_range(0..pool.len())])
-        .collect();
+    let (od, ad) = (store.obs_dim(), store.act_dim());
+    let (oc, ac) = (cfg.obs_steps * od, cfg.horizon * ad);
+    let (mut obs, mut act) = (
+        Vec::with_capacity(count * oc),
+        Vec::with_capacity(count * ac),
+    );
+    for _ in 0..count {
+        let k = pool[rng.random_range(0..pool.len())];
+        obs.extend_from_slice(&data.obs[k * oc..(k + 1) * oc]);
+        act.extend_from_slice(&data.act[k * ac..(k + 1) * ac]);
+    }
     HeldOut {
-        data,
-        picks,
-        dims: (store.obs_dim(), store.act_dim()),
+        obs,
+        act,
+        n: count,
+        dims: (od, ad),
         held_out: held,
     }
 }
@@ -79,19 +92,19 @@ pub fn held_out(
 pub fn bc_losses(policy: &Reference, reference: &Reference, h: &HeldOut, seed: u64) -> (f64, f64) {
     let device = crate::policy::backend::device();
     let cfg = reference.bc_config();
-    let n = h.picks.len();
+    let n = h.n;
     if n == 0 {
         return (f64::NAN, f64::NAN);
     }
     let (od, ad) = h.dims;
-    let (oc, ac) = (cfg.obs_steps * od, cfg.horizon * ad);
-    let (mut o, mut a) = (Vec::with_capacity(n * oc), Vec::with_capacity(n * ac));
-    for &k in &h.picks {
-        o.extend_from_slice(&h.data.obs[k * oc..(k + 1) * oc]);
-        a.extend_from_slice(&h.data.act[k * ac..(k + 1) * ac]);
-    }
-    let cond = Tensor::<3>::from_data(TensorData::new(o, [n, cfg.obs_steps, od]), &device);
-    let x0 = Tensor::<3>::from_data(TensorData::new(a, [n, cfg.horizon, ad]), &device);
+    let cond = Tensor::<3>::from_data(
+        TensorData::new(h.obs.clone(), [n, cfg.obs_steps, od]),
+        &device,
+    );
+    let x0 = Tensor::<3>::from_data(
+        TensorData::new(h.act.clone(), [n, cfg.horizon, ad]),
+        &device,
+    );
     let one = |p: &Reference| -> f64 {
         match p {
             Reference::Diffusion(p) => {
