@@ -287,3 +287,95 @@ fn ema_decay_schedule_and_update() {
     assert_ne!(out(&e1), out(&a));
     assert_ne!(out(&e1), out(&b));
 }
+
+/// `bc.shards` (issue 22): the summed gradient of the shards is the unsharded BC gradient
+/// (to float rounding) for both ε-nets, on a batch that does not split evenly; a sharded
+/// training is deterministic for its shard count.
+#[test]
+fn sharded_bc_gradients_are_the_unsharded_gradient() {
+    use uapa_core::envs::datasets::DatasetKind;
+    use uapa_core::policy::bc::Trainer;
+    use uapa_core::policy::config::BcConfig;
+    use uapa_core::policy::net::NetKind;
+    let store = common::hopper(DatasetKind::Medium, 2000, 42);
+    for net in [NetKind::Mlp, NetKind::Transformer] {
+        let cfg = BcConfig::new()
+            .with_net(net)
+            .with_batch(37)
+            .with_hidden(32)
+            .with_width(32)
+            .with_heads(2)
+            .with_tf_layers(1)
+            .with_ff(64);
+        let mut one = Trainer::new(&store, &cfg);
+        // A few steps first, so the weights are not the initial ones.
+        for _ in 0..3 {
+            one.step();
+        }
+        let (l1, g1) = one.gradient();
+        let scale = g1.iter().map(|x| x.abs()).fold(0.0, f32::max);
+        assert!(scale > 0.0);
+        for shards in [2, 5] {
+            let mut many = Trainer::new(&store, &cfg.clone().with_shards(shards));
+            for _ in 0..3 {
+                many.step();
+            }
+            let (ls, gs) = many.gradient();
+            assert!(
+                (l1 - ls).abs() <= 1e-4 * l1.abs(),
+                "{net:?} {shards}: {l1} vs {ls}"
+            );
+            let d = g1
+                .iter()
+                .zip(&gs)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f32::max);
+            assert_eq!(g1.len(), gs.len());
+            assert!(
+                d <= 1e-3 * scale,
+                "{net:?} {shards}: max diff {d} of {scale}"
+            );
+        }
+    }
+    let cfg = BcConfig::new()
+        .with_batch(16)
+        .with_hidden(32)
+        .with_shards(3);
+    let run = || {
+        let mut t = Trainer::new(&store, &cfg);
+        (0..5).map(|_| t.step()).collect::<Vec<f32>>()
+    };
+    assert_eq!(run(), run());
+}
+
+/// Sharded DDIM sampling gives exactly `sample_ddim`'s chunks: each row's chain is its own.
+#[test]
+fn sharded_ddim_sampling_is_sample_ddim() {
+    use uapa_core::policy::diffusion::sample_ddim_sharded;
+    let device = Device::flex();
+    let s = Schedule::squared_cosine(100);
+    // The benchmarks' MLP (3 × 256) too, down to one row a shard: GEMM shapes of every size.
+    for cfg in [
+        EpsNetConfig::Mlp(EpsMlpConfig::new(6, 8, 17, 2)),
+        EpsNetConfig::Mlp(EpsMlpConfig::new(3, 4, 5, 2)),
+        EpsNetConfig::Transformer(
+            EpsTransformerConfig::new(3, 4, 5, 2)
+                .with_width(32)
+                .with_heads(2)
+                .with_layers(1)
+                .with_ff(64),
+        ),
+    ] {
+        let model = cfg.init_seeded(&device, 5);
+        let (h, a, o) = match &cfg {
+            EpsNetConfig::Mlp(c) => (c.horizon, c.act_dim, c.obs_dim),
+            EpsNetConfig::Transformer(c) => (c.horizon, c.act_dim, c.obs_dim),
+        };
+        let cond = normal(&mut ChaCha8Rng::seed_from_u64(1), [64, 2, o], &device);
+        let want = values(sample_ddim(&model, &s, cond.clone(), (h, a), 10, 9));
+        for shards in [1, 2, 3, 7, 64, 80] {
+            let got = sample_ddim_sharded(&model, &s, cond.clone(), (h, a), 10, 9, shards);
+            assert_eq!(values(got), want, "{shards} shards");
+        }
+    }
+}

@@ -112,6 +112,14 @@ pub fn aligner(net: NetKind, pairs: usize) -> (Aligner, Vec<(usize, usize, f32)>
         .with_prior(PriorKind::Counts)
         .with_batch(pairs)
         .with_steps(1_000_000);
+    // The setting's default unless `BENCH_SHARDS` overrides it (to compare shard counts).
+    let cfg = match std::env::var("BENCH_SHARDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        Some(n) => cfg.with_shards(n),
+        None => cfg,
+    };
     let mut al = Aligner::new(Reference::Diffusion(policy), windows, cfg);
     al.set_priors(&vec![(2.0, 1.5); 2 * pairs]);
     al.start_round(0);

@@ -125,6 +125,35 @@ impl AbarEstimator {
         self.mean
     }
 
+    /// [`AbarEstimator::estimate`] on values: Ā for the batch advantages `a` (all segments
+    /// of the batch, in any order), updating the average as `estimate` does, and
+    /// ∂Ā/∂A_j, the same for every segment j (`sum`: 1; `batch`: 1/N; `ema`: 1/N on a
+    /// round's first batch, ρ/N after). The sharded step ([`super::shard`]) needs both
+    /// to give each shard the gradient that flows through Ā from the other shards.
+    pub fn estimate_values(&mut self, a: &[f32]) -> (f32, f64) {
+        let n = a.len().max(1) as f64;
+        let sum: f64 = a.iter().map(|&x| x as f64).sum();
+        match self.mode {
+            AbarMode::Sum => (sum as f32, 1.0),
+            AbarMode::Batch => ((sum / n) as f32, 1.0 / n),
+            AbarMode::Ema => {
+                let m = sum / n;
+                let (out, coef) = match self.mean {
+                    None => (m as f32, 1.0 / n),
+                    Some(prev) => (
+                        (m as f32) * self.rho as f32 + ((1.0 - self.rho) * prev) as f32,
+                        self.rho / n,
+                    ),
+                };
+                self.mean = Some(match self.mean {
+                    None => m,
+                    Some(prev) => self.rho * m + (1.0 - self.rho) * prev,
+                });
+                (out, coef)
+            }
+        }
+    }
+
     /// Ā for this batch of advantages (all segments of the batch), updating the average.
     ///
     /// Shapes: `a` `[N]` → `[1]`.

@@ -216,6 +216,12 @@ pub struct AlignConfig {
     /// Seed of batches, noise and prior weights.
     #[config(default = 42)]
     pub seed: u64,
+    /// Shards a step's batch of pairs is split into, each run forward and backward on its
+    /// own thread with its own autodiff graph, their gradients summed (`align/shard.rs`).
+    /// The gradient is the unsharded one up to float rounding; a result depends on this
+    /// count (rounding), never on the machine's core count. 1: one thread, as before.
+    #[config(default = 1)]
+    pub shards: usize,
 }
 
 impl AlignConfig {

@@ -70,11 +70,13 @@
 
 pub mod data;
 pub mod drift;
+pub mod forward;
 pub mod instruments;
 pub mod loss;
 pub mod method;
 pub mod protocol;
 pub mod quality;
 pub mod scaling;
+pub mod shard;
 pub mod terms;
 pub mod train;

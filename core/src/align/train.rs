@@ -6,21 +6,20 @@
 
 use burn::module::Module;
 use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Device, Tensor};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::instruments::{grad_norm, GradNorms, GRAD_NORMS_EVERY};
-use super::loss::{diffusion_advantage, likelihood_advantage, AbarEstimator};
+use super::loss::AbarEstimator;
 use super::method::AlignConfig;
-use super::terms::{losses, scalar, Forward};
+use super::terms::{losses, scalar};
 pub use super::terms::{NonFinite, Terms};
 use crate::policy::bc::DiffusionPolicy;
 use crate::policy::config::BcConfig;
-use crate::policy::diffusion::{normal, q_sample};
 use crate::policy::ema::ema_update;
 use crate::policy::gmm::{GmmNet, GmmPolicy};
-use crate::policy::net::{EpsModel, EpsNet};
+use crate::policy::net::EpsNet;
 use crate::policy::segments::{Discount, SegmentWindows};
 use crate::policy::Schedule;
 
@@ -92,7 +91,7 @@ impl Reference {
 }
 
 #[allow(clippy::large_enum_variant)] // one per aligner
-enum Learner {
+pub(super) enum Learner {
     Diffusion {
         theta: EpsNet,
         reference: EpsNet,
@@ -104,16 +103,55 @@ enum Learner {
     },
 }
 
+impl Learner {
+    /// A copy whose θ has fresh autodiff leaves (same parameter ids and values), so a
+    /// forward on it builds a graph of its own: what lets shards of a step run their forward
+    /// and backward on separate threads without sharing (and locking) one graph.
+    pub(super) fn fresh(&self) -> Learner {
+        match self {
+            Learner::Diffusion {
+                theta,
+                reference,
+                schedule,
+            } => Learner::Diffusion {
+                theta: crate::policy::shard::fresh(theta),
+                reference: reference.clone(),
+                schedule: schedule.clone(),
+            },
+            Learner::Gmm { theta, reference } => Learner::Gmm {
+                theta: crate::policy::shard::fresh(theta),
+                reference: reference.clone(),
+            },
+        }
+    }
+
+    /// θ's gradients as parameters.
+    pub(super) fn params(&self, grads: burn::tensor::Gradients) -> GradientsParams {
+        match self {
+            Learner::Diffusion { theta, .. } => GradientsParams::from_grads(grads, theta),
+            Learner::Gmm { theta, .. } => GradientsParams::from_grads(grads, theta),
+        }
+    }
+}
+
+/// A step's gradient before it is applied: the unsharded total, not yet backpropagated
+/// (so a non-finite total is refused before any backward), or the shards' summed gradients.
+#[allow(clippy::large_enum_variant)] // one per step, moved once
+pub(super) enum Pending {
+    Total(Tensor<1>),
+    Grads(GradientsParams),
+}
+
 /// An alignment in progress.
 pub struct Aligner {
     /// Settings.
     pub config: AlignConfig,
-    learner: Learner,
+    pub(super) learner: Learner,
     base: Reference,
-    data: SegmentWindows,
-    weights: Vec<f32>,
-    priors: Vec<(f32, f32)>,
-    abar: AbarEstimator,
+    pub(super) data: SegmentWindows,
+    pub(super) weights: Vec<f32>,
+    pub(super) priors: Vec<(f32, f32)>,
+    pub(super) abar: AbarEstimator,
     opt: ModuleOptimizer,
     /// Current round.
     pub round: usize,
@@ -229,113 +267,34 @@ impl Aligner {
         )
     }
 
-    /// Windows of segments `segs`: (conditions, chunks, weights `[N, W]`, valid mask).
-    fn gather(
-        &self,
-        segs: &[usize],
-        device: &Device,
-    ) -> (Tensor<3>, Tensor<3>, Tensor<2>, Vec<f32>) {
-        let d = &self.data;
-        let (w, oc, ac) = (d.windows, d.obs_steps * d.obs_dim, d.horizon * d.act_dim);
-        let (mut o, mut a, mut wt, mut valid) = (
-            Vec::with_capacity(segs.len() * w * oc),
-            Vec::with_capacity(segs.len() * w * ac),
-            Vec::with_capacity(segs.len() * w),
-            Vec::with_capacity(segs.len() * w),
-        );
-        for &s in segs {
-            o.extend_from_slice(&d.obs[s * w * oc..(s + 1) * w * oc]);
-            a.extend_from_slice(&d.act[s * w * ac..(s + 1) * w * ac]);
-            wt.extend_from_slice(&self.weights[s * w..(s + 1) * w]);
-            valid.extend(d.valid[s * w..(s + 1) * w].iter().map(|&v| v as u8 as f32));
-        }
-        let n = segs.len() * w;
-        (
-            Tensor::from_data(TensorData::new(o, [n, d.obs_steps, d.obs_dim]), device),
-            Tensor::from_data(TensorData::new(a, [n, d.horizon, d.act_dim]), device),
-            Tensor::from_data(TensorData::new(wt, [segs.len(), w]), device),
-            valid,
-        )
-    }
-
-    /// A(τ) of segments `segs` and θ's BC term, on `device` (autodiff to train).
-    fn forward(
-        &self,
-        segs: &[usize],
-        rng: &mut ChaCha8Rng,
-        device: &Device,
-        plain: &Device,
-    ) -> Forward {
-        let (cond, x0, weights, valid) = self.gather(segs, device);
-        let (n, w) = (segs.len(), self.data.windows);
-        let nv = valid.iter().sum::<f32>().max(1.0);
-        let valid_t = Tensor::<1>::from_data(TensorData::new(valid.clone(), [n * w]), device);
-        let elems = (self.data.horizon * self.data.act_dim) as f32;
-        match &self.learner {
-            Learner::Diffusion {
-                theta,
-                reference,
-                schedule,
-            } => {
-                let [_, h, a] = x0.dims();
-                let t: Vec<usize> = (0..n * w)
-                    .map(|_| rng.random_range(0..schedule.len()))
-                    .collect();
-                let eps = normal(rng, [n * w, h, a], plain);
-                let eps_data = eps.to_data();
-                let x0_plain = Tensor::<3>::from_data(x0.to_data(), plain);
-                let cond_plain = Tensor::<3>::from_data(cond.to_data(), plain);
-                // The reference sees exactly θ's noisy input, step and noise.
-                let xt_plain = q_sample(schedule, x0_plain, &t, eps.clone());
-                let xt = Tensor::<3>::from_data(xt_plain.to_data(), device);
-                let eps_theta = Tensor::<3>::from_data(eps_data, device);
-                // The frozen reference's forward runs on a second thread while θ's runs
-                // here: the CPU backend runs element-wise work on the calling thread, so
-                // two independent forwards keep both cores busy. Same inputs, same numbers.
-                let (ref_err, err) = std::thread::scope(|sc| {
-                    let reference_side = sc.spawn(|| {
-                        (reference.predict(xt_plain, &t, cond_plain) - eps)
-                            .powf_scalar(2.0)
-                            .sum_dim(2)
-                            .sum_dim(1)
-                            .reshape([n * w])
-                            .into_data()
-                    });
-                    let err = (theta.predict(xt, &t, cond) - eps_theta)
-                        .powf_scalar(2.0)
-                        .sum_dim(2)
-                        .sum_dim(1)
-                        .reshape([n * w]);
-                    (reference_side.join().expect("reference forward"), err)
-                });
-                let ref_err = Tensor::<1>::from_data(ref_err, device);
-                let bc = (err.clone() * valid_t).sum() / (nv * elems);
-                let d = (err - ref_err).reshape([n, w]);
-                let scale = (self.config.alpha * schedule.len() as f64) as f32;
-                Forward {
-                    a: diffusion_advantage(d, weights, scale),
-                    bc,
-                }
-            }
-            Learner::Gmm { theta, reference } => {
-                let cond_plain = Tensor::<3>::from_data(cond.to_data(), plain);
-                let x0_plain = Tensor::<3>::from_data(x0.to_data(), plain);
-                let lp_ref = reference.log_prob(cond_plain, x0_plain);
-                let lp_ref = Tensor::<1>::from_data(lp_ref.into_data(), device);
-                let lp = theta.log_prob(cond, x0);
-                let bc = (lp.clone() * valid_t).sum().neg() / (nv * elems);
-                let lr = (lp - lp_ref).reshape([n, w]);
-                Forward {
-                    a: likelihood_advantage(lr, weights, self.config.alpha as f32),
-                    bc,
-                }
-            }
-        }
-    }
-
     /// One optimiser step on a batch drawn from `pairs` ((first segment, second segment,
     /// y = share of votes for the first)).
     pub fn train_step(&mut self, pairs: &[(usize, usize, f32)]) -> Result<Terms, NonFinite> {
+        let (grads, terms) = self.step_gradient(pairs)?;
+        self.apply(grads);
+        Ok(terms)
+    }
+
+    /// The gradient the next [`Aligner::train_step`] would apply, flattened in θ's parameter
+    /// order, and its terms; θ and the optimiser are left as they are (the running Ā
+    /// advances as a step's would). To compare, e.g., sharded with unsharded steps.
+    pub fn gradient(
+        &mut self,
+        pairs: &[(usize, usize, f32)],
+    ) -> Result<(Vec<f32>, Terms), NonFinite> {
+        let (grads, terms) = self.step_gradient(pairs)?;
+        let flat = match &self.learner {
+            Learner::Diffusion { theta, .. } => crate::policy::shard::flat_grads(theta, &grads),
+            Learner::Gmm { theta, .. } => crate::policy::shard::flat_grads(theta, &grads),
+        };
+        Ok((flat, terms))
+    }
+
+    /// The step's batch, gradient and terms (the gradient norms measured when due).
+    fn step_gradient(
+        &mut self,
+        pairs: &[(usize, usize, f32)],
+    ) -> Result<(GradientsParams, Terms), NonFinite> {
         let cfg = self.config.clone();
         let device = crate::policy::backend::train_device();
         let plain = crate::policy::backend::device();
@@ -353,19 +312,25 @@ impl Aligner {
         let every = self.grad_norms_every;
         let replay = (every > 0 && self.step.is_multiple_of(every))
             .then(|| (rng.clone(), self.abar.clone()));
-        let f = self.forward(&segs, &mut rng, &device, &plain);
-        let (parts, mut terms) = losses(
-            &cfg,
-            &mut self.abar,
-            &self.priors,
-            f,
-            &picked,
-            &segs,
-            &device,
-        );
-        let used = [parts.prior.is_some(), parts.bc.is_some()];
-        let total = parts.total();
-        terms.total = scalar(&total);
+        let shards = cfg.shards.min(b);
+        let (pending, mut terms, used) = if shards > 1 {
+            self.sharded_grads(&picked, &segs, &mut rng, shards, &device, &plain)
+        } else {
+            let f = self.forward(&segs, &mut rng, &device, &plain);
+            let (parts, mut terms) = losses(
+                &cfg,
+                &mut self.abar,
+                &self.priors,
+                f,
+                &picked,
+                &segs,
+                &device,
+            );
+            let used = [parts.prior.is_some(), parts.bc.is_some()];
+            let total = parts.total();
+            terms.total = scalar(&total);
+            (Pending::Total(total), terms, used)
+        };
         for (name, v) in [
             ("total", terms.total),
             ("mle", terms.mle),
@@ -385,30 +350,36 @@ impl Aligner {
             terms.grad_norms =
                 Some(self.grad_norms(&segs, &picked, &rng0, &abar0, used, &device, &plain));
         }
+        let grads = match pending {
+            Pending::Total(total) => self.learner.params(total.backward()),
+            Pending::Grads(g) => g,
+        };
+        Ok((grads, terms))
+    }
+
+    /// One optimiser step with `grads` (and the moving average of θ when `config.ema`).
+    fn apply(&mut self, grads: GradientsParams) {
+        let cfg = &self.config;
         let lr = cfg.lr_at(self.step);
-        let grads = total.backward();
         let opt = &mut self.opt;
         // The average's schedule runs over the run's global step, so it carries across
         // rounds and a resumed run continues it exactly.
         let global = self.round * cfg.steps + self.step;
         match (&mut self.learner, &mut self.ema) {
             (Learner::Diffusion { theta, .. }, ema) => {
-                let g = GradientsParams::from_grads(grads, &*theta);
-                *theta = opt.step(lr, theta.clone(), g);
+                *theta = opt.step(lr, theta.clone(), grads);
                 if let Some(Reference::Diffusion(p)) = ema {
                     p.model = ema_update(p.model.clone(), &*theta, global);
                 }
             }
             (Learner::Gmm { theta, .. }, ema) => {
-                let g = GradientsParams::from_grads(grads, &*theta);
-                *theta = opt.step(lr, theta.clone(), g);
+                *theta = opt.step(lr, theta.clone(), grads);
                 if let Some(Reference::Gmm(p)) = ema {
                     p.model = ema_update(p.model.clone(), &*theta, global);
                 }
             }
         }
         self.step += 1;
-        Ok(terms)
     }
 
     /// ‖∇_θ‖ of each weighted term the step used (`used`: prior, BC; the likelihood always),

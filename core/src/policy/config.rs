@@ -67,6 +67,12 @@ pub struct BcConfig {
     /// Evaluate with EMA weights (Chi et al.'s default) instead of the last weights.
     #[config(default = true)]
     pub ema: bool,
+    /// Shards a step's batch of windows is split into, each run forward and backward on
+    /// its own thread, the gradients summed (`policy/shard.rs`); the loss is the unsharded
+    /// one up to float rounding, so a result depends on this count, not on the machine.
+    /// 1: one thread, as before.
+    #[config(default = 1)]
+    pub shards: usize,
 }
 
 impl BcConfig {

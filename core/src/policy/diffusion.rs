@@ -81,6 +81,53 @@ fn start_noise(cond: &Tensor<3>, shape: (usize, usize), seed: u64) -> (ChaCha8Rn
     (rng, x)
 }
 
+/// [`sample_ddim`] with the batch split into `shards` shards of rows, each on its own
+/// thread. The starting noise of all rows is drawn first, as `sample_ddim` draws it, and DDIM
+/// (η = 0) treats every row on its own, so the chunks are `sample_ddim`'s (tested to be
+/// identical in `core/tests/diffusion.rs`) whatever the shard count.
+///
+/// Shapes: `cond` `[B, To, O]` → `[B, H, A]`.
+pub fn sample_ddim_sharded(
+    model: &(impl EpsModel + Sync),
+    s: &Schedule,
+    cond: Tensor<3>,
+    shape: (usize, usize),
+    steps: usize,
+    seed: u64,
+    shards: usize,
+) -> Tensor<3> {
+    let [b, _, _] = cond.dims();
+    if shards.min(b) <= 1 {
+        return sample_ddim(model, s, cond, shape, steps, seed);
+    }
+    let (_, x) = start_noise(&cond, shape, seed);
+    let ts = s.ddim_timesteps(steps);
+    let jobs: Vec<_> = super::shard::shard_ranges(b, shards)
+        .into_iter()
+        .map(|r| (x.clone().slice(r.clone()), cond.clone().slice(r)))
+        .collect();
+    let parts = super::shard::on_threads(jobs, |(x, cond)| ddim_chain(model, s, &ts, x, cond));
+    Tensor::cat(parts, 0)
+}
+
+/// The DDIM updates of [`sample_ddim`] from the noise `x` over steps `ts`.
+fn ddim_chain(
+    model: &impl EpsModel,
+    s: &Schedule,
+    ts: &[usize],
+    mut x: Tensor<3>,
+    cond: Tensor<3>,
+) -> Tensor<3> {
+    for (i, &t) in ts.iter().enumerate() {
+        let ab = s.alphas_cumprod[t];
+        let x0 = clipped_x0(model, s, x.clone(), t, cond.clone());
+        let eps = (x - x0.clone() * ab.sqrt() as f32) / (1.0 - ab).sqrt() as f32;
+        let ab_prev = ts.get(i + 1).map_or(1.0, |&tp| s.alphas_cumprod[tp]);
+        x = x0 * ab_prev.sqrt() as f32 + eps * (1.0 - ab_prev).sqrt() as f32;
+    }
+    x
+}
+
 /// Samples action chunks with the full DDPM chain (T steps, fixed-small variance, x̂_0
 /// clipped to [−1, 1]).
 ///
@@ -117,14 +164,6 @@ pub fn sample_ddim(
     steps: usize,
     seed: u64,
 ) -> Tensor<3> {
-    let (_, mut x) = start_noise(&cond, shape, seed);
-    let ts = s.ddim_timesteps(steps);
-    for (i, &t) in ts.iter().enumerate() {
-        let ab = s.alphas_cumprod[t];
-        let x0 = clipped_x0(model, s, x.clone(), t, cond.clone());
-        let eps = (x - x0.clone() * ab.sqrt() as f32) / (1.0 - ab).sqrt() as f32;
-        let ab_prev = ts.get(i + 1).map_or(1.0, |&tp| s.alphas_cumprod[tp]);
-        x = x0 * ab_prev.sqrt() as f32 + eps * (1.0 - ab_prev).sqrt() as f32;
-    }
-    x
+    let (_, x) = start_noise(&cond, shape, seed);
+    ddim_chain(model, s, &s.ddim_timesteps(steps), x, cond)
 }

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use super::bc::DiffusionPolicy;
 use super::config::BcConfig;
-use super::diffusion::sample_ddim;
+use super::diffusion::sample_ddim_sharded;
 use super::gmm::GmmPolicy;
 use super::schedule::Schedule;
 use super::windows::Normalizer;
@@ -82,7 +82,16 @@ impl ChunkPolicy for DiffusionPolicy {
     fn sample_chunk(&self, cond: Tensor<3>, seed: u64) -> Tensor<3> {
         let s = Schedule::squared_cosine(self.config.diffusion_steps);
         let shape = (self.config.horizon, self.act_dim);
-        sample_ddim(&self.model, &s, cond, shape, self.config.ddim_steps, seed)
+        let shards = super::shard::sampling_shards();
+        sample_ddim_sharded(
+            &self.model,
+            &s,
+            cond,
+            shape,
+            self.config.ddim_steps,
+            seed,
+            shards,
+        )
     }
 }
 

@@ -31,6 +31,7 @@ pub mod mlp;
 pub mod net;
 pub mod schedule;
 pub mod segments;
+pub mod shard;
 pub mod transformer;
 pub mod windows;
 
