@@ -28,12 +28,12 @@ python = root / ".deps" / "venv-bench" / "bin" / "python"
 # bound on uapa's median in seconds).
 WORKLOADS = [
     ("quick_step", 30, ("speedup", 1.5)),
-    ("medium_step", 5, ("speedup", 0.9)),
-    ("bc_step", 5, ("speedup", 0.9)),
+    ("medium_step", 5, ("speedup", 1.0)),
+    ("bc_step", 5, ("speedup", 1.0)),
     ("sample_mlp_b1", 200, ("speedup", 2.0)),
     ("sample_mlp_b64", 40, ("speedup", 0.9)),
     ("sample_tf_b1", 30, ("speedup", 2.0)),
-    ("sample_tf_b64", 5, ("speedup", 0.9)),
+    ("sample_tf_b64", 5, ("speedup", 1.0)),
     ("diagnostics_1m", 3, ("seconds", 1.0)),
     ("load_1m", 20, ("speedup", 1.0)),
     ("rollout_halfcheetah", 20, ("speedup", 1.8)),

@@ -14,7 +14,7 @@ use std::hint::black_box;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use burn::optim::{AdamWConfig, GradientsParams};
+use burn::optim::AdamWConfig;
 use burn::tensor::{Tensor, TensorData};
 use gemm::Parallelism;
 use rand::SeedableRng;
@@ -24,9 +24,11 @@ use uapa_core::diagnostics::pairs::{pair_stats, ByPair};
 use uapa_core::diagnostics::posteriors::segment_posteriors;
 use uapa_core::diagnostics::Options;
 use uapa_core::envs::{Env, EnvKind, Locomotion, LocomotionConfig};
-use uapa_core::policy::diffusion::{ddpm_loss, normal, sample_ddim};
+use uapa_core::policy::config::BcConfig;
+use uapa_core::policy::diffusion::{ddpm_grads, normal, sample_ddim_sharded};
 use uapa_core::policy::mlp::EpsMlpConfig;
 use uapa_core::policy::net::{EpsNetConfig, NetKind};
+use uapa_core::policy::shard::sampling_shards;
 use uapa_core::policy::transformer::EpsTransformerConfig;
 use uapa_core::policy::Schedule;
 
@@ -89,13 +91,14 @@ fn job(name: &str, data: &Path) -> Result<Job, String> {
             let mut opt = AdamWConfig::new().init();
             let mut rng = ChaCha8Rng::seed_from_u64(2);
             let b = 256;
+            let shards = workloads::shards(BcConfig::new().shards);
             let x0 = normal(&mut rng, [b, H, A], &device).clamp(-1.0, 1.0);
             let cond = normal(&mut rng, [b, TO, O], &device);
             let s = Schedule::squared_cosine(100);
             (
                 Box::new(move || {
-                    let loss = ddpm_loss(&model, &s, x0.clone(), cond.clone(), &mut rng);
-                    let grads = GradientsParams::from_grads(loss.backward(), &model);
+                    let (_, grads) =
+                        ddpm_grads(&model, &s, x0.clone(), cond.clone(), &mut rng, shards);
                     model = opt.step(1e-4, model.clone(), grads);
                 }),
                 Some(flops::step(flops::transformer_forward(), b, false)),
@@ -113,6 +116,7 @@ fn job(name: &str, data: &Path) -> Result<Job, String> {
                 .and_then(|b| b.parse().ok())
                 .ok_or("batch")?;
             let plain = uapa_core::policy::backend::device();
+            let shards = workloads::shards(sampling_shards());
             let net = cfg.init_seeded(&plain, 1);
             let s = Schedule::squared_cosine(100);
             let cond = Tensor::from_data(
@@ -121,7 +125,8 @@ fn job(name: &str, data: &Path) -> Result<Job, String> {
             );
             (
                 Box::new(move || {
-                    black_box(sample_ddim(&net, &s, cond.clone(), (H, A), 10, 3).into_data());
+                    let x = sample_ddim_sharded(&net, &s, cond.clone(), (H, A), 10, 3, shards);
+                    black_box(x.into_data());
                 }),
                 Some(10.0 * batch as f64 * fwd),
             )

@@ -49,6 +49,15 @@ pub fn lcg(n: usize, seed: u64) -> Vec<f32> {
         .collect()
 }
 
+/// The shard count of a workload: `default` (what a user gets) unless `BENCH_SHARDS` says
+/// otherwise (to compare counts on one machine).
+pub fn shards(default: usize) -> usize {
+    std::env::var("BENCH_SHARDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}
+
 /// One episode holding `2 · pairs` segments of [`SEG`] steps back to back, and a set that
 /// pairs segment 2p with 2p + 1 (one vote for the first).
 pub fn align_data(pairs: usize) -> (TrajectoryStore, PreferenceSet) {

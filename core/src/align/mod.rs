@@ -67,6 +67,11 @@
 //!   (`checkpoints/theta-ema-r<k>.bpk`) so a resumed run continues it exactly. Advantages,
 //!   margins and the optimisation itself stay θ's. Tested in `core/tests/align_protocol.rs`.
 //! - The learning rate restarts (warm-up + cosine) every round.
+//! - **Sharded steps** (not a deviation; issue 22). `shards` splits a step's pairs over
+//!   threads, each with its own autodiff graph; the one coupling, Ā, is exchanged between
+//!   the forward and the backward so the summed gradient is the unsharded one (`shard.rs`,
+//!   tested against one shard in `core/tests/align_shard.rs`). Results depend on the count
+//!   through float rounding only.
 
 pub mod data;
 pub mod drift;

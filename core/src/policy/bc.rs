@@ -4,17 +4,15 @@
 
 use burn::module::Module;
 use burn::optim::{AdamWConfig, GradientsParams};
-use burn::tensor::{Device, Tensor, TensorData};
-use rand::{RngExt, SeedableRng};
+use burn::tensor::Device;
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use super::config::{lr_at, BcConfig};
-use super::diffusion::{ddpm_loss, q_sample};
-use super::net::{EpsModel, EpsNet};
+use super::diffusion::ddpm_grads;
+use super::net::EpsNet;
 use super::schedule::Schedule;
-use super::shard::{fresh, on_threads, shard_ranges, sum_grads};
 use super::windows::{sample_batch, windows, Normalizer, Windows};
 use crate::data::store::TrajectoryStore;
 
@@ -148,60 +146,7 @@ impl Trainer {
             &mut rng,
             &device,
         );
-        if cfg.shards.min(cfg.batch) > 1 {
-            self.sharded_grads(x0, cond, &mut rng)
-        } else {
-            let loss = ddpm_loss(&self.model, &self.schedule, x0, cond, &mut rng);
-            let lv = loss.clone().into_scalar::<f32>();
-            (
-                lv,
-                GradientsParams::from_grads(loss.backward(), &self.model),
-            )
-        }
-    }
-
-    /// [`ddpm_loss`]'s value and gradient from `config.shards` shards of the batch: the
-    /// steps and noise drawn from `rng` exactly as the unsharded loss draws them, then each
-    /// shard's rows on a thread of its own with its own autodiff graph, its squared error
-    /// summed and divided by the whole batch's element count, so the shards' gradients add
-    /// up to the unsharded one (to float rounding; tested in `core/tests/diffusion.rs`).
-    fn sharded_grads(
-        &self,
-        x0: Tensor<3>,
-        cond: Tensor<3>,
-        rng: &mut ChaCha8Rng,
-    ) -> (f32, GradientsParams) {
-        let [b, h, a] = x0.dims();
-        let [_, to, o] = cond.dims();
-        let s = &self.schedule;
-        let t: Vec<usize> = (0..b).map(|_| rng.random_range(0..s.len())).collect();
-        let eps: Vec<f32> = (0..b * h * a).map(|_| StandardNormal.sample(rng)).collect();
-        let x0: Vec<f32> = x0.into_data().try_to_vec().expect("f32 chunks");
-        let cond: Vec<f32> = cond.into_data().try_to_vec().expect("f32 observations");
-        let device = self.model_device();
-        let elems = (b * h * a) as f32;
-        let jobs: Vec<_> = shard_ranges(b, self.config.shards)
-            .into_iter()
-            .map(|r| (fresh(&self.model), r))
-            .collect();
-        let out = on_threads(jobs, |(model, r)| {
-            let n = r.len();
-            let rows = |v: &[f32], width: usize| v[r.start * width..r.end * width].to_vec();
-            let x0 = Tensor::<3>::from_data(TensorData::new(rows(&x0, h * a), [n, h, a]), &device);
-            let eps =
-                Tensor::<3>::from_data(TensorData::new(rows(&eps, h * a), [n, h, a]), &device);
-            let cond =
-                Tensor::<3>::from_data(TensorData::new(rows(&cond, to * o), [n, to, o]), &device);
-            let xt = q_sample(s, x0, &t[r.clone()], eps.clone());
-            let loss = (model.predict(xt, &t[r], cond) - eps)
-                .powf_scalar(2.0)
-                .sum()
-                / elems;
-            let lv = loss.clone().into_scalar::<f32>();
-            (lv, GradientsParams::from_grads(loss.backward(), &model))
-        });
-        let (lvs, grads): (Vec<f32>, Vec<GradientsParams>) = out.into_iter().unzip();
-        (lvs.iter().sum(), sum_grads(&self.model, grads))
+        ddpm_grads(&self.model, &self.schedule, x0, cond, &mut rng, cfg.shards)
     }
 
     fn model_device(&self) -> Device {

@@ -70,8 +70,9 @@ pub struct BcConfig {
     /// Shards a step's batch of windows is split into, each run forward and backward on
     /// its own thread, the gradients summed (`policy/shard.rs`); the loss is the unsharded
     /// one up to float rounding, so a result depends on this count, not on the machine.
-    /// 1: one thread, as before.
-    #[config(default = 1)]
+    /// 2 fits a 2-core machine (see `align.shards`); 1: one thread, the numbers of runs made
+    /// before the setting existed.
+    #[config(default = 2)]
     pub shards: usize,
 }
 

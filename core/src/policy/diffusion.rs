@@ -8,8 +8,11 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use super::net::EpsModel;
+use burn::optim::GradientsParams;
+
+use super::net::{EpsModel, EpsNet};
 use super::schedule::Schedule;
+use super::shard::{fresh, on_threads, shard_ranges, sum_grads};
 
 /// Standard-normal noise of `shape` from `rng`.
 pub fn normal(rng: &mut ChaCha8Rng, shape: [usize; 3], device: &Device) -> Tensor<3> {
@@ -56,6 +59,60 @@ pub fn ddpm_loss(
     let xt = q_sample(s, x0, &t, eps.clone());
     let pred = model.predict(xt, &t, cond);
     (pred - eps).powf_scalar(2.0).mean()
+}
+
+/// [`ddpm_loss`]'s value and its gradient on `model`, from `shards` shards of the batch: the
+/// steps and noise drawn from `rng` exactly as `ddpm_loss` draws them, then each shard's rows
+/// forward and backward on a thread of its own with its own autodiff graph, its squared error
+/// summed and divided by the whole batch's element count, so the shards' gradients add up to
+/// the unsharded one (to float rounding; tested in `core/tests/diffusion.rs`). One shard is
+/// `ddpm_loss` itself.
+///
+/// Shapes: `x0` `[B, H, A]`, `cond` `[B, To, O]` (autodiff device).
+pub fn ddpm_grads(
+    model: &EpsNet,
+    s: &Schedule,
+    x0: Tensor<3>,
+    cond: Tensor<3>,
+    rng: &mut ChaCha8Rng,
+    shards: usize,
+) -> (f32, GradientsParams) {
+    let [b, h, a] = x0.dims();
+    if shards.min(b) <= 1 {
+        let loss = ddpm_loss(model, s, x0, cond, rng);
+        let lv = loss.clone().into_scalar::<f32>();
+        return (lv, GradientsParams::from_grads(loss.backward(), model));
+    }
+    let [_, to, o] = cond.dims();
+    let device = x0.device();
+    let t: Vec<usize> = (0..b).map(|_| rng.random_range(0..s.len())).collect();
+    let eps: Vec<f32> = (0..b * h * a).map(|_| StandardNormal.sample(rng)).collect();
+    let x0: Vec<f32> = x0.into_data().try_to_vec().expect("f32 chunks");
+    let cond: Vec<f32> = cond.into_data().try_to_vec().expect("f32 observations");
+    let elems = (b * h * a) as f32;
+    let jobs: Vec<_> = shard_ranges(b, shards)
+        .into_iter()
+        .map(|r| (fresh(model), r))
+        .collect();
+    let out = on_threads(jobs, |(model, r)| {
+        let n = r.len();
+        let rows = |v: &[f32], width: usize, shape: [usize; 3]| {
+            let v = v[r.start * width..r.end * width].to_vec();
+            Tensor::<3>::from_data(TensorData::new(v, shape), &device)
+        };
+        let x0 = rows(&x0, h * a, [n, h, a]);
+        let eps = rows(&eps, h * a, [n, h, a]);
+        let cond = rows(&cond, to * o, [n, to, o]);
+        let xt = q_sample(s, x0, &t[r.clone()], eps.clone());
+        let loss = (model.predict(xt, &t[r], cond) - eps)
+            .powf_scalar(2.0)
+            .sum()
+            / elems;
+        let lv = loss.clone().into_scalar::<f32>();
+        (lv, GradientsParams::from_grads(loss.backward(), &model))
+    });
+    let (lvs, grads): (Vec<f32>, Vec<GradientsParams>) = out.into_iter().unzip();
+    (lvs.iter().sum(), sum_grads(model, grads))
 }
 
 /// x̂₀ = (x_t − √(1 − ᾱ_t) ε_θ(x_t, t)) / √ᾱ_t, clipped to [−1, 1].

@@ -12,13 +12,20 @@ use burn::tensor::{Device, Tensor, TensorData};
 pub fn step_embedding(t: &[usize], dim: usize, device: &Device) -> Tensor<2> {
     let half = dim / 2;
     let scale = (10_000f64).ln() / (half.max(2) - 1) as f64;
-    let mut v = Vec::with_capacity(t.len() * dim);
-    for &ti in t {
+    let row = |ti: usize| {
         let f: Vec<f64> = (0..half)
             .map(|k| ti as f64 * (-(k as f64) * scale).exp())
             .collect();
-        v.extend(f.iter().map(|x| x.sin() as f32));
-        v.extend(f.iter().map(|x| x.cos() as f32));
+        let mut r: Vec<f32> = f.iter().map(|x| x.sin() as f32).collect();
+        r.extend(f.iter().map(|x| x.cos() as f32));
+        r
+    };
+    // A batch holds ~1000 windows but only the schedule's ~100 distinct steps: each step's
+    // row is computed once (the same numbers; the libm calls were ~3 % of an alignment step).
+    let mut rows: std::collections::HashMap<usize, Vec<f32>> = Default::default();
+    let mut v = Vec::with_capacity(t.len() * 2 * half);
+    for &ti in t {
+        v.extend_from_slice(rows.entry(ti).or_insert_with(|| row(ti)));
     }
     Tensor::from_data(TensorData::new(v, [t.len(), 2 * half]), device)
 }

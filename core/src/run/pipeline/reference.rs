@@ -17,6 +17,8 @@ use crate::policy::gmm::train_gmm;
 use crate::run::dir::RunDir;
 
 /// What identifies a BC reference: the data, the BC settings with the seed, the policy class.
+/// `bc.shards = 1` is left out of the settings, so a reference trained on one shard keeps
+/// the key (and cache folder) it had before the setting existed.
 pub(super) fn reference_key(
     cfg: &TrainConfig,
     dataset_sha: &str,
@@ -24,10 +26,16 @@ pub(super) fn reference_key(
     seed: u64,
 ) -> String {
     let bc = cfg.bc.clone().with_seed(seed);
+    let mut settings = serde_json::to_value(&bc).expect("serialisable");
+    if bc.shards == 1 {
+        if let Some(m) = settings.as_object_mut() {
+            m.remove("shards");
+        }
+    }
     format!(
         "{}{}{}",
         dataset_sha,
-        serde_json::to_string(&bc).expect("serialisable"),
+        settings,
         if gaussian {
             format!("gmm{}", cfg.gmm_components)
         } else {

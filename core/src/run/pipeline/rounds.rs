@@ -341,14 +341,29 @@ fn resume_state(
 /// Whether two `config.toml` texts describe the same run: the same `[run]` inputs and the
 /// same settings once missing keys take their defaults, so a run written before a setting
 /// existed (at its default) still resumes.
+///
+/// A run written before `align.shards` / `bc.shards` existed ran every step on one shard, so
+/// its missing keys read as 1, not as today's default: it resumes only under a config that
+/// asks for one shard, since another count would continue it with other rounding.
 fn same_settings(old: &str, new: &str) -> bool {
-    let parse = |t: &str| -> Option<(Option<toml::Value>, TrainConfig)> {
+    let parse = |t: &str, stored: bool| -> Option<(Option<toml::Value>, TrainConfig)> {
         let mut table: toml::Table = toml::from_str(t).ok()?;
+        if stored {
+            for section in ["align", "bc"] {
+                if let Some(toml::Value::Table(s)) = table.get_mut(section) {
+                    s.entry("shards").or_insert(toml::Value::Integer(1));
+                } else {
+                    let mut s = toml::Table::new();
+                    s.insert("shards".into(), toml::Value::Integer(1));
+                    table.insert(section.into(), toml::Value::Table(s));
+                }
+            }
+        }
         let run = table.remove("run");
         let cfg: TrainConfig = toml::Value::Table(table).try_into().ok()?;
         Some((run, cfg))
     };
-    match (parse(old), parse(new)) {
+    match (parse(old, true), parse(new, false)) {
         (Some(a), Some(b)) => a == b,
         _ => old == new,
     }
@@ -443,8 +458,15 @@ mod tests {
     fn a_config_without_newer_keys_at_their_defaults_is_the_same_run() {
         let base = "[run]\nversion = 1\ndataset = \"d.hdf5\"\n\n[data]\nenv = \"hopper\"\n";
         let old = format!("{base}[align]\nsteps = 30\n");
-        let new = format!("{base}[align]\nsteps = 30\nema = false\nloser_weight = 1.0\n");
+        let new = format!(
+            "{base}[align]\nsteps = 30\nema = false\nloser_weight = 1.0\nshards = 1\n\n[bc]\nshards = 1\n"
+        );
         assert!(same_settings(&old, &new));
+        // It ran on one shard: today's default of two would continue it with other rounding.
+        let two = format!("{base}[align]\nsteps = 30\n");
+        assert!(!same_settings(&old, &two));
+        let written = format!("{base}[align]\nsteps = 30\nshards = 2\n\n[bc]\nshards = 2\n");
+        assert!(same_settings(&written, &two));
         let ema = format!("{base}[align]\nsteps = 30\nema = true\n");
         assert!(!same_settings(&old, &ema));
         let other_data = old.replace("d.hdf5", "e.hdf5");
