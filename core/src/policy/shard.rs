@@ -30,24 +30,12 @@ pub fn shard_ranges(n: usize, shards: usize) -> Vec<std::ops::Range<usize>> {
         .collect()
 }
 
-/// `job` over `items`, item 0 on the calling thread and each other on a thread of its own;
-/// the results in item order. A panic in a shard is re-raised here.
+/// `job` over `items` as tasks of rayon's global pool (the one burn-flex's matrix products
+/// use, so a shard's own parallel products share its workers rather than oversubscribing the
+/// cores); the results in item order. A panic in a shard is re-raised here.
 pub fn on_threads<T: Send, R: Send>(items: Vec<T>, job: impl Fn(T) -> R + Sync) -> Vec<R> {
-    std::thread::scope(|sc| {
-        let job = &job;
-        let mut items = items.into_iter();
-        let Some(first) = items.next() else {
-            return Vec::new();
-        };
-        let handles: Vec<_> = items.map(|it| sc.spawn(move || job(it))).collect();
-        let mut out = vec![job(first)];
-        out.extend(
-            handles
-                .into_iter()
-                .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p))),
-        );
-        out
-    })
+    use rayon::prelude::*;
+    items.into_par_iter().with_max_len(1).map(&job).collect()
 }
 
 /// Shards for sampling on the chosen backend: the machine's available parallelism on the
