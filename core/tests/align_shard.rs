@@ -195,3 +195,35 @@ fn a_sharded_run_is_deterministic_for_its_shard_count() {
     // And it trains: the loss moves.
     assert_ne!(a[0].total, a[3].total);
 }
+
+/// The gradient-norm instrument replays the step sharded too: its norms are the unsharded
+/// ones (to float rounding), for every term.
+#[test]
+fn sharded_gradient_norms_are_the_unsharded_norms() {
+    let f = fixture();
+    let cfg = AlignConfig::new()
+        .with_batch(11)
+        .with_bc_weight(0.3)
+        .with_prior(PriorKind::Counts);
+    let norms = |shards: usize| {
+        let mut al = aligner(&f, &cfg.clone().with_shards(shards));
+        al.grad_norms_every = 1;
+        (0..2)
+            .map(|_| al.train_step(&f.pairs).unwrap().grad_norms.unwrap())
+            .collect::<Vec<_>>()
+    };
+    let (one, three) = (norms(1), norms(3));
+    for (step, (a, b)) in one.iter().zip(&three).enumerate() {
+        for (term, x, y) in [
+            ("mle", a.mle, b.mle),
+            ("prior", a.prior, b.prior),
+            ("bc", a.bc, b.bc),
+        ] {
+            assert!(x > 0.0, "step {step}: {term} norm is 0");
+            assert!(
+                (x - y).abs() <= 1e-3 * x,
+                "step {step}: {term} {x} (1 shard) vs {y} (3 shards)"
+            );
+        }
+    }
+}

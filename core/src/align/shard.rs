@@ -26,7 +26,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use rand_chacha::ChaCha8Rng;
 
 use super::forward::Noise;
-use super::loss::{mle_loss_weighted, prior_loss};
+use super::loss::{mle_loss_weighted, prior_loss, AbarEstimator};
 use super::method::Method;
 use super::terms::{index, saturated_share, Forward, Terms};
 use super::train::{Aligner, Learner, Pending};
@@ -76,13 +76,18 @@ struct ShardValues {
 impl Aligner {
     /// The step's gradient from `shards` shards of the batch `picked` (segments `segs`:
     /// firsts then seconds), its terms and which optional terms it used (prior, BC). Draws
-    /// the noise from `rng` as the unsharded step does and updates the running Ā once.
+    /// the noise from `rng` as the unsharded step does and updates `abar_est` once. With
+    /// `only` = Some(k) the gradient is that of one weighted term (0 likelihood, 1 prior,
+    /// 2 BC): the gradient-norm instrument's replays.
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn sharded_grads(
-        &mut self,
+        &self,
         picked: &[(usize, usize, f32)],
         segs: &[usize],
         rng: &mut ChaCha8Rng,
         shards: usize,
+        abar_est: &mut AbarEstimator,
+        only: Option<usize>,
         device: &Device,
         plain: &Device,
     ) -> (Pending, Terms, [bool; 2]) {
@@ -151,7 +156,7 @@ impl Aligner {
             ..Terms::default()
         };
         let abar = cfg.method.uses_prior().then(|| {
-            let (value, coef) = self.abar.estimate_values(&a_all);
+            let (value, coef) = abar_est.estimate_values(&a_all);
             let n = segs.len() as f64;
             let lambda = cfg.prior_weight;
             let g: f64 = segs
@@ -179,7 +184,7 @@ impl Aligner {
         };
 
         // Phase 2: every shard's loss and backward.
-        let this = &*self;
+        let this = self;
         let jobs: Vec<_> = work
             .iter()
             .zip(forwards)
@@ -188,7 +193,8 @@ impl Aligner {
             .collect();
         let results: Vec<(GradientsParams, ShardValues)> =
             on_threads(jobs, |(learner, shard_segs, f, r)| {
-                let (total, v) = this.shard_loss(f, &picked[r], shard_segs, b, abar, bc_w, device);
+                let (total, v) =
+                    this.shard_loss(f, &picked[r], shard_segs, b, abar, bc_w, only, device);
                 (learner.params(total.backward()), v)
             });
 
@@ -224,8 +230,10 @@ impl Aligner {
         b: usize,
         abar: Option<AbarShare>,
         bc_w: f64,
+        only: Option<usize>,
         device: &Device,
     ) -> (Tensor<1>, ShardValues) {
+        let wanted = |k: usize| only.is_none_or(|o| o == k);
         let cfg = &self.config;
         let n = picked.len();
         let y: Vec<f32> = picked.iter().map(|p| p.2).collect();
@@ -237,7 +245,13 @@ impl Aligner {
             mle: scalar(&mle),
             ..ShardValues::default()
         };
-        let mut total = mle;
+        let mut total = wanted(0).then_some(mle);
+        let mut add = |t: Tensor<1>| {
+            total = Some(match total.take() {
+                Some(x) => x + t,
+                None => t,
+            })
+        };
         if let Some(share) = abar {
             let (al, be): (Vec<f32>, Vec<f32>) = segs.iter().map(|&s| self.priors[s]).unzip();
             let al = Tensor::<1>::from_data(TensorData::new(al, [2 * n]), device);
@@ -246,12 +260,18 @@ impl Aligner {
             // Per pair: prior(first) + prior(second) = 2 × the mean over the 2B segments.
             let prior = prior_loss(f.a.clone(), abar_t, al, be).sum() * (1.0 / b as f32);
             values.prior = scalar(&prior);
-            total = total + prior * cfg.prior_weight as f32 + f.a.sum() * share.through;
+            if wanted(1) {
+                add(prior * cfg.prior_weight as f32 + f.a.clone().sum() * share.through);
+            }
         }
         if bc_w > 0.0 {
             values.bc = scalar(&f.bc);
-            total = total + f.bc * bc_w as f32;
+            if wanted(2) {
+                add(f.bc * bc_w as f32);
+            }
         }
+        // A term the method does not use has no gradient (only asked for used terms).
+        let total = total.unwrap_or_else(|| f.a.sum() * 0.0);
         (total, values)
     }
 }

@@ -314,7 +314,12 @@ impl Aligner {
             .then(|| (rng.clone(), self.abar.clone()));
         let shards = cfg.shards.min(b);
         let (pending, mut terms, used) = if shards > 1 {
-            self.sharded_grads(&picked, &segs, &mut rng, shards, &device, &plain)
+            let mut abar = self.abar.clone();
+            let out = self.sharded_grads(
+                &picked, &segs, &mut rng, shards, &mut abar, None, &device, &plain,
+            );
+            self.abar = abar;
+            out
         } else {
             let f = self.forward(&segs, &mut rng, &device, &plain);
             let (parts, mut terms) = losses(
@@ -396,7 +401,27 @@ impl Aligner {
         device: &Device,
         plain: &Device,
     ) -> GradNorms {
+        let shards = self.config.shards.min(picked.len());
         let norm_of = |k: usize| {
+            if shards > 1 {
+                let (g, _, _) = self.sharded_grads(
+                    picked,
+                    segs,
+                    &mut rng.clone(),
+                    shards,
+                    &mut abar.clone(),
+                    Some(k),
+                    device,
+                    plain,
+                );
+                let Pending::Grads(g) = g else {
+                    unreachable!("the sharded step returns gradients")
+                };
+                return match &self.learner {
+                    Learner::Diffusion { theta, .. } => grad_norm(theta, &g),
+                    Learner::Gmm { theta, .. } => grad_norm(theta, &g),
+                };
+            }
             let f = self.forward(segs, &mut rng.clone(), device, plain);
             let (p, _) = losses(
                 &self.config,
