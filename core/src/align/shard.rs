@@ -121,7 +121,7 @@ impl Aligner {
             .collect();
 
         // Phase 1: every shard's forward; the advantages come back as values.
-        let this = &*self;
+        let this = self;
         let forwards: Vec<(Forward, Vec<f32>)> =
             on_threads(work.iter().collect(), |(learner, shard_segs, noise)| {
                 let f = this.forward_on(
