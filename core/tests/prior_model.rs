@@ -10,6 +10,11 @@ use uapa_core::TrajectoryStore;
 
 /// 8 episodes of 10 steps; episode k's observations are constant at its class value.
 fn fixture() -> (SegmentWindows, Vec<usize>) {
+    fixture_with(|_| 10)
+}
+
+/// [`fixture`] with segment k `seg_len(k)` steps long (at most 10).
+fn fixture_with(seg_len: impl Fn(usize) -> usize) -> (SegmentWindows, Vec<usize>) {
     let (eps, len) = (8usize, 10usize);
     let class = |k: usize| k % 4;
     let n = eps * len;
@@ -43,7 +48,7 @@ fn fixture() -> (SegmentWindows, Vec<usize>) {
     .unwrap();
     let seg = |k: usize| Segment {
         start: (k * len) as u64,
-        len: len as u32,
+        len: seg_len(k) as u32,
     };
     for k in 0..eps {
         set.add_vote(seg(k), seg((k + 1) % eps), 0, 0, Vote::First, 1)
@@ -94,4 +99,45 @@ fn elbo_training_reaches_the_conjugate_posteriors() {
             "segment {s}: ({a}, {b}) vs ({ta}, {tb})"
         );
     }
+}
+
+/// `shards` (issue 22): the sharded fit follows the unsharded one, its loss the same mean
+/// −ELBO, on segments of different lengths (each shard pads to its own longest).
+#[test]
+fn a_sharded_fit_is_the_unsharded_fit() {
+    let (data, classes) = fixture_with(|k| 8 + k % 3);
+    let won: Vec<f64> = classes.iter().map(|&c| c as f64 * 2.0).collect();
+    let lost: Vec<f64> = classes.iter().map(|&c| 3.0 - c as f64).collect();
+    let cfg = BetaPriorConfig::new(3, 16).with_width(32).with_heads(2);
+    let fit = |shards: usize| {
+        let net = cfg.init_seeded(&burn::tensor::Device::flex(), 1);
+        let tc = PriorTrainConfig::new()
+            .with_steps(30)
+            .with_batch(7)
+            .with_lr(1e-2)
+            .with_shards(shards);
+        let (net, losses) = train_prior(net, &data, &won, &lost, &tc);
+        (losses, predict_prior(&net, &data, 0))
+    };
+    let (l1, p1) = fit(1);
+    for shards in [2, 3] {
+        let (ls, ps) = fit(shards);
+        assert!(
+            (l1[0] - ls[0]).abs() <= 1e-5 * l1[0].abs(),
+            "{shards}: {} vs {}",
+            l1[0],
+            ls[0]
+        );
+        for (k, (a, b)) in l1.iter().zip(&ls).enumerate() {
+            assert!(
+                (a - b).abs() <= 1e-3 * a.abs(),
+                "{shards} shards, step {k}: {a} vs {b}"
+            );
+        }
+        for ((a1, b1), (a2, b2)) in p1.iter().zip(&ps) {
+            assert!((a1 - a2).abs() < 1e-3 * a1 && (b1 - b2).abs() < 1e-3 * b1);
+        }
+    }
+    // The fit moved: the check above compares trajectories, not two untrained nets.
+    assert!(l1[29] < l1[0]);
 }

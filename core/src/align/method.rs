@@ -216,8 +216,9 @@ pub struct AlignConfig {
     /// Seed of batches, noise and prior weights.
     #[config(default = 42)]
     pub seed: u64,
-    /// Shards a step's batch of pairs is split into, each run forward and backward on its
-    /// own thread with its own autodiff graph, their gradients summed (`align/shard.rs`).
+    /// Shards a step's batch of pairs (and the ELBO prior fit's batch of segments) is split
+    /// into, each run forward and backward on its own thread with its own autodiff graph,
+    /// their gradients summed (`align/shard.rs`, `prior/model.rs`).
     /// The gradient is the unsharded one up to float rounding; a result depends on this
     /// count (rounding), never on the machine's core count. 2 fits a 2-core laptop or CI
     /// runner (1.4–1.6× faster steps there than 1); raise it with the cores. 1: one thread,

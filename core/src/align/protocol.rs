@@ -148,7 +148,8 @@ pub fn estimate_prior(
                 .with_batch(cfg.prior_batch)
                 .with_lr(cfg.prior_lr)
                 .with_seed(cfg.seed ^ ((round as u64) << 8))
-                .with_max_tokens(cfg.prior_max_tokens);
+                .with_max_tokens(cfg.prior_max_tokens)
+                .with_shards(cfg.shards);
             let (net, losses) = train_prior(net, data, &won, &lost, &tc);
             (
                 predict_prior(&net, data, cfg.prior_max_tokens),

@@ -138,6 +138,11 @@ pub struct PriorTrainConfig {
     /// k-th step, k = ⌈len / max_tokens⌉, as [`predict_prior`] must read them too.
     #[config(default = 0)]
     pub max_tokens: usize,
+    /// Shards a step's batch is split into, each forward and backward on its own thread,
+    /// gradients summed (`policy/shard.rs`; the alignment's `align.shards`). 1: one thread,
+    /// the numbers of fits made before the setting existed.
+    #[config(default = 1)]
+    pub shards: usize,
 }
 
 /// Trains f_ξ to maximise the mean ELBO of the segments with votes (won, lost per segment),
@@ -165,16 +170,55 @@ pub fn train_prior(
         let ids: Vec<usize> = (0..cfg.batch.min(voted.len()))
             .map(|_| voted[rng.random_range(0..voted.len())])
             .collect();
-        let (x, lens) = steps_batch(data, &ids, cfg.max_tokens, &device);
-        let (a, b) = model.forward(x, &lens);
-        let w = vec_tensor(ids.iter().map(|&s| won[s] as f32).collect(), &device);
-        let l = vec_tensor(ids.iter().map(|&s| lost[s] as f32).collect(), &device);
-        let loss = elbo(a, b, w, l, cfg.a0 as f32, cfg.b0 as f32).mean().neg();
-        losses.push(loss.clone().into_scalar::<f32>());
-        let g = GradientsParams::from_grads(loss.backward(), &model);
+        let (lv, g) = if cfg.shards.min(ids.len()) > 1 {
+            sharded_grads(&model, data, &ids, won, lost, cfg, &device)
+        } else {
+            let (x, lens) = steps_batch(data, &ids, cfg.max_tokens, &device);
+            let (a, b) = model.forward(x, &lens);
+            let w = vec_tensor(ids.iter().map(|&s| won[s] as f32).collect(), &device);
+            let l = vec_tensor(ids.iter().map(|&s| lost[s] as f32).collect(), &device);
+            let loss = elbo(a, b, w, l, cfg.a0 as f32, cfg.b0 as f32).mean().neg();
+            let lv = loss.clone().into_scalar::<f32>();
+            (lv, GradientsParams::from_grads(loss.backward(), &model))
+        };
+        losses.push(lv);
         model = opt.step(cfg.lr, model, g);
     }
     (model.valid(), losses)
+}
+
+/// The −ELBO (mean over `ids`) and its gradient from `cfg.shards` shards of `ids`: each
+/// shard's segments forward and backward on a thread of its own with its own autodiff graph,
+/// its −ELBO summed and divided by the whole batch's size, so the shards add up to the
+/// unsharded loss (every segment's ELBO is its own; a shard pads to its own longest segment,
+/// which the mask makes irrelevant up to float rounding). Tested in
+/// `core/tests/prior_model.rs`.
+fn sharded_grads(
+    model: &BetaPriorNet,
+    data: &SegmentWindows,
+    ids: &[usize],
+    won: &[f64],
+    lost: &[f64],
+    cfg: &PriorTrainConfig,
+    device: &Device,
+) -> (f32, GradientsParams) {
+    use crate::policy::shard::{fresh, on_threads, shard_ranges, sum_grads};
+    let n = ids.len() as f32;
+    let jobs: Vec<_> = shard_ranges(ids.len(), cfg.shards)
+        .into_iter()
+        .map(|r| (fresh(model), &ids[r]))
+        .collect();
+    let out = on_threads(jobs, |(model, ids)| {
+        let (x, lens) = steps_batch(data, ids, cfg.max_tokens, device);
+        let (a, b) = model.forward(x, &lens);
+        let w = vec_tensor(ids.iter().map(|&s| won[s] as f32).collect(), device);
+        let l = vec_tensor(ids.iter().map(|&s| lost[s] as f32).collect(), device);
+        let loss = elbo(a, b, w, l, cfg.a0 as f32, cfg.b0 as f32).sum().neg() / n;
+        let lv = loss.clone().into_scalar::<f32>();
+        (lv, GradientsParams::from_grads(loss.backward(), &model))
+    });
+    let (lvs, grads): (Vec<f32>, Vec<GradientsParams>) = out.into_iter().unzip();
+    (lvs.iter().sum(), sum_grads(model, grads))
 }
 
 /// (α, β) of every segment, in batches, each read with at most `max_tokens` tokens (0: one
