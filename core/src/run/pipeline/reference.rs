@@ -13,6 +13,7 @@ use crate::envs::EnvKind;
 use crate::io::inspect::{self, Loaded};
 use crate::io::sha256_file;
 use crate::policy::bc::Trainer;
+use crate::policy::config::BcConfig;
 use crate::policy::gmm::train_gmm;
 use crate::run::dir::RunDir;
 
@@ -88,9 +89,19 @@ pub fn reference(
         name: "bc",
         of: bc.steps,
     });
-    let mut t = Trainer::new(store, &bc);
+    let mut t = resume_partial(store, &dir, &bc).unwrap_or_else(|| Trainer::new(store, &bc));
+    if t.step > 0 {
+        progress(Progress::Line(format!(
+            "resuming the BC reference in {} at step {}",
+            dir.display(),
+            t.step
+        )));
+    }
     while t.step < bc.steps {
         let l = t.step();
+        if t.step.is_multiple_of(CHECKPOINT_EVERY) && t.step < bc.steps {
+            save_partial(&t, &dir)?;
+        }
         if t.step.is_multiple_of(20) {
             progress(Progress::Tick {
                 done: t.step,
@@ -106,7 +117,46 @@ pub fn reference(
     }
     let p = t.finish();
     run.save_policy(&p)?;
+    for d in [PARTIAL, PARTIAL_NEXT] {
+        let _ = std::fs::remove_dir_all(dir.join(d));
+    }
     Ok(Reference::Diffusion(p))
+}
+
+/// BC steps between two checkpoints of a reference in training (a few seconds to a minute of
+/// training; one checkpoint is a few MB).
+pub(super) const CHECKPOINT_EVERY: usize = 1000;
+/// The folder of the last complete checkpoint of a reference in training.
+pub(super) const PARTIAL: &str = "checkpoints/partial";
+/// Where the next checkpoint is written before it replaces [`PARTIAL`].
+const PARTIAL_NEXT: &str = "checkpoints/partial-next";
+
+/// Writes `t` as the reference's partial checkpoint so that a kill at any moment leaves one
+/// complete checkpoint: written whole into [`PARTIAL_NEXT`] (its `.json` last), then moved
+/// over [`PARTIAL`].
+fn save_partial(t: &Trainer, dir: &Path) -> Result<(), PipelineError> {
+    let (cur, next) = (dir.join(PARTIAL), dir.join(PARTIAL_NEXT));
+    let io = |p: &Path, e| PipelineError::from(crate::io::ReadError::io(p, e));
+    if next.exists() {
+        std::fs::remove_dir_all(&next).map_err(|e| io(&next, e))?;
+    }
+    std::fs::create_dir_all(&next).map_err(|e| io(&next, e))?;
+    t.save(&next.join("trainer"))?;
+    if cur.exists() {
+        std::fs::remove_dir_all(&cur).map_err(|e| io(&cur, e))?;
+    }
+    std::fs::rename(&next, &cur).map_err(|e| io(&cur, e))
+}
+
+/// The trainer of a reference killed while training, when its last complete checkpoint was
+/// made with these settings (else `None`: start afresh).
+fn resume_partial(store: &TrajectoryStore, dir: &Path, bc: &BcConfig) -> Option<Trainer> {
+    [PARTIAL, PARTIAL_NEXT]
+        .into_iter()
+        .map(|d| dir.join(d).join("trainer"))
+        .filter(|stem| stem.with_extension("json").exists())
+        .find_map(|stem| Trainer::resume(store, &stem).ok())
+        .filter(|t| &t.config == bc)
 }
 
 /// Rollouts of `reference` (`cfg.data.rollouts` episodes, reset streams from

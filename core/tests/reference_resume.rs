@@ -1,0 +1,86 @@
+//! Regression (found while starting the Lift study): the shared BC reference was trained in
+//! one go, so a kill lost all of its steps. It now keeps a complete checkpoint every
+//! `CHECKPOINT_EVERY` steps and resumes from it: a reference interrupted after its first
+//! checkpoint ends with exactly the weights of an uninterrupted one.
+
+mod common;
+
+use uapa_core::align::train::Reference;
+use uapa_core::envs::datasets::DatasetKind;
+use uapa_core::run::pipeline::{reference, Progress, TrainConfig};
+
+/// The reference's ε-predictions on a fixed input: equal weights give equal bits.
+fn outputs(r: &Reference) -> Vec<f32> {
+    use burn::tensor::{Device, Tensor, TensorData};
+    use uapa_core::policy::net::EpsModel;
+    let Reference::Diffusion(p) = r else {
+        unreachable!("a diffusion reference")
+    };
+    let device = Device::flex();
+    let (h, a, o) = (p.config.horizon, p.act_dim, p.obs_dim);
+    let x: Vec<f32> = (0..4 * h * a)
+        .map(|i| ((i * 37) % 11) as f32 / 5.0 - 1.0)
+        .collect();
+    let c: Vec<f32> = (0..4 * 2 * o)
+        .map(|i| ((i * 13) % 7) as f32 / 3.0 - 1.0)
+        .collect();
+    let x = Tensor::<3>::from_data(TensorData::new(x, [4, h, a]), &device);
+    let c = Tensor::<3>::from_data(TensorData::new(c, [4, 2, o]), &device);
+    p.model
+        .predict(x, &[3, 30, 60, 90], c)
+        .into_data()
+        .try_to_vec()
+        .unwrap()
+}
+
+#[test]
+fn an_interrupted_reference_resumes_to_the_same_weights() {
+    let store = common::hopper(DatasetKind::Medium, 2000, 42);
+    let cfg: TrainConfig = toml::from_str(
+        "[data]\nenv = \"hopper\"\n[bc]\nsteps = 1300\nwarmup = 10\nhidden = 16\nlayers = 2\nbatch = 32\n",
+    )
+    .unwrap();
+    let whole = tempfile::tempdir().unwrap();
+    let a = reference(&cfg, &store, "sha", false, 7, whole.path(), &mut |_| {}).unwrap();
+
+    // A "kill" at step 1200: after the checkpoint at 1000, before the end.
+    let cut = tempfile::tempdir().unwrap();
+    let killed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        reference(&cfg, &store, "sha", false, 7, cut.path(), &mut |p| {
+            if let Progress::Tick { done: 1200, .. } = p {
+                panic!("killed");
+            }
+        })
+    }));
+    assert!(killed.is_err());
+    let mut lines = Vec::new();
+    let b = reference(&cfg, &store, "sha", false, 7, cut.path(), &mut |p| {
+        if let Progress::Line(l) = p {
+            lines.push(l);
+        }
+    })
+    .unwrap();
+    assert!(
+        lines.iter().any(|l| l.contains("at step 1000")),
+        "no resume line: {lines:?}"
+    );
+    assert_eq!(outputs(&a), outputs(&b));
+    // And the checkpoint folders are gone once the reference is saved.
+    let left: Vec<_> = walk(cut.path())
+        .into_iter()
+        .filter(|p| p.contains("partial"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}
+
+fn walk(dir: &std::path::Path) -> Vec<String> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        out.push(p.display().to_string());
+        if p.is_dir() {
+            out.extend(walk(&p));
+        }
+    }
+    out
+}
