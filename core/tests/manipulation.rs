@@ -213,6 +213,33 @@ fn the_scripted_experts_succeed_without_noise() {
 }
 
 #[test]
+fn the_can_expert_neither_pushes_the_can_nor_stalls_above_it() {
+    // Regression: the Can expert approached at its hover height, 5 cm above the can's
+    // centre, where the open fingers sweep into the ~12 cm can and push it; it then sat
+    // pressed against it (reset seeds 56 and 57 of `--seed 42 --episodes 50`). At the far
+    // end of the bin it stalled 1.3 cm above the centre, short of its closing distance
+    // (seed 67). Each seed failed all 400 steps before the fix and succeeds now.
+    let Some((mut envs, wspec)) = envs(EnvKind::Can, 250, 1) else {
+        return;
+    };
+    let expert = scripted::expert(EnvKind::Can, &wspec).expect("an expert");
+    let policy = Noisy {
+        expert: expert.as_ref(),
+        noise: 0.0,
+    };
+    for seed in [56, 67] {
+        let spec = Episodes {
+            episodes: 1,
+            max_steps: None,
+            seed,
+            stop_on_success: true,
+        };
+        let c = collect_in(&policy, &mut envs, &spec, &mut |_| {}).expect("collect");
+        assert_eq!(c.tasks_done, vec![1], "reset seed {seed}");
+    }
+}
+
+#[test]
 fn the_lift_expert_turns_the_fingers_square_to_the_cube() {
     // Regression: the yaw gain had the wrong sign and turned the fingers to 45° off the
     // cube's faces, the worst alignment (the grasp worked anyway, so nothing else saw it).

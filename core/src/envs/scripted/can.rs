@@ -6,7 +6,8 @@
 //! quadrant's x and y ranges and the height under which the can counts as in the bin,
 //! robosuite's `not_in_bin`.
 //!
-//! Phases, decided from the observation: above the can with the gripper open; descend;
+//! Phases, decided from the observation: above the can with the gripper open (clear of its
+//! top until near above it); descend;
 //! close; once held, rise to the carry height first (the bin walls top out at z = 0.90),
 //! then carry over the drop point; open; and once the can is over its quadrant and no longer
 //! held, retreat upwards (`_check_success` needs the gripper ~4 cm away from the can). The
@@ -19,10 +20,21 @@ use crate::envs::reply::WorkerSpec;
 
 /// Height above the can's centre to hover at before descending (metres).
 const HOVER: f64 = 0.05;
+/// Height above the can's centre the gripper keeps while it is not yet near above the can
+/// (metres): the can stands ~12 cm tall, so at [`HOVER`] the open fingers would sweep into
+/// its top and push it (4 of 50 noiseless episodes ended with the gripper pressed against a
+/// pushed can before this).
+const CLEAR: f64 = 0.10;
+/// Horizontal distance within which the gripper lowers from [`CLEAR`] to [`HOVER`] (metres).
+const NEAR: f64 = 0.02;
 /// Horizontal distance under which the gripper counts as above the can (metres).
 const ALIGNED: f64 = 0.01;
 /// Distance to the can's centre at which the gripper closes (metres).
 const AT_CAN: f64 = 0.012;
+/// Height above the can's centre under which an aligned gripper closes even if it has not
+/// reached [`AT_CAN`] (metres): at the far end of the bin the arm can stall ~1.3 cm above the
+/// centre, where the fingers still close on the can's body.
+const LOW_ENOUGH: f64 = 0.02;
 /// Finger gap (metres) below which the fingers have closed on the can (open: 8 cm).
 const CLOSED: f64 = 0.07;
 /// Distance from the gripper (metres) within which a closed gripper holds the can.
@@ -93,13 +105,14 @@ impl Expert for CanExpert {
         } else if over_bin {
             a[2] = 1.0;
             a[6] = -1.0;
-        } else if dist < AT_CAN {
+        } else if dist < AT_CAN || (horizontal < ALIGNED && -d[2] < LOW_ENOUGH) {
             a[6] = 1.0;
             a[2] = if gap < CLOSED { 1.0 } else { 0.0 };
         } else if horizontal < ALIGNED {
             a = toward(d, -1.0);
         } else {
-            a = toward([d[0], d[1], d[2] + HOVER], -1.0);
+            let above = if horizontal < NEAR { HOVER } else { CLEAR };
+            a = toward([d[0], d[1], d[2] + above], -1.0);
         }
         a
     }
@@ -145,9 +158,22 @@ mod tests {
     fn phases_follow_the_geometry() {
         let e = expert();
         let can = [0.1, -0.3, 0.86];
-        // Far: to the hover point, open.
+        // Far: towards the can at a height clear of its top, open.
         let a = e.action(&obs([-0.1, -0.1, 1.0], 0.08, can));
         assert_eq!((a[0], a[1], a[6]), (1.0, -1.0, -1.0));
+        assert!(
+            (a[2] + 0.4).abs() < 1e-9,
+            "to 0.96, not the hover height: {a:?}"
+        );
+        // Beside the can at hover height (where the fingers would push it): up first.
+        let a = e.action(&obs([0.1, -0.33, 0.91], 0.08, can));
+        assert!(a[2] > 0.0 && a[1] > 0.0, "{a:?}");
+        // Near above it: down to the hover height.
+        let a = e.action(&obs([0.1, -0.315, 0.96], 0.08, can));
+        assert!((a[2] + 0.5).abs() < 1e-9, "{a:?}");
+        // Aligned but stalled 1.3 cm above the centre: close anyway.
+        let a = e.action(&obs([0.103, -0.3, 0.873], 0.08, can));
+        assert_eq!((a[2], a[6]), (0.0, 1.0));
         // At the can, open: close in place; closed on it: lift.
         let a = e.action(&obs([0.1, -0.3, 0.865], 0.08, can));
         assert_eq!((a[2], a[6]), (0.0, 1.0));
