@@ -615,12 +615,26 @@ fn quick_grid(dir: &std::path::Path) -> PathBuf {
 }
 
 /// `uapa train` on the quick preset: data generated, labelled, BC reference, Beta prior,
-/// two rounds of Diff-UAPA evaluated in MuJoCo, all written as a run directory.
+/// two rounds of Diff-UAPA evaluated in MuJoCo, all written as a run directory. With
+/// `eval.final_episodes = 3` the last round (and only it) runs 3 episodes, the first 2.
 #[test]
 fn train_quick_preset_writes_an_alignment_run() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let preset = repo().join("presets/quick.toml");
+    let base = std::fs::read_to_string(repo().join("presets/quick.toml")).unwrap();
+    assert!(
+        base.contains("[eval]\nepisodes = 2\n"),
+        "quick.toml's [eval] moved"
+    );
+    let preset = dir.path().join("quick.toml");
+    std::fs::write(
+        &preset,
+        base.replace(
+            "[eval]\nepisodes = 2\n",
+            "[eval]\nepisodes = 2\nfinal_episodes = 3\n",
+        ),
+    )
+    .unwrap();
     let o = run(&[
         "train",
         "--config",
@@ -661,7 +675,12 @@ fn train_quick_preset_writes_an_alignment_run() {
         let pairs = std::fs::read_to_string(out.join("rounds").join(r).join("pairs.csv")).unwrap();
         assert!(pairs.starts_with("pair,first,second,y,margin,contradicts\n"));
         assert!(pairs.lines().count() > 50);
-        assert!(out.join("rounds").join(r).join("eval.json").exists());
+        let e: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(out.join("rounds").join(r).join("eval.json")).unwrap(),
+        )
+        .unwrap();
+        let want = if r == "r1" { 3 } else { 2 };
+        assert_eq!(e["returns"].as_array().unwrap().len(), want, "{r}");
     }
     let res: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("results.json")).unwrap()).unwrap();

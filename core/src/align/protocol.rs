@@ -187,15 +187,49 @@ pub struct Resume {
     pub prior_net: Option<BetaPriorNet>,
 }
 
+/// How θ is evaluated after each round of a protocol run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoundEval {
+    /// The environment the episodes run in.
+    pub env: EnvKind,
+    /// Episodes after every round (0: no evaluation).
+    pub episodes: usize,
+    /// Seed of the evaluation episodes (the same episodes every round).
+    pub seed: u64,
+    /// `(round, episodes)`: another count for one round, the run's last (a study reports
+    /// the last round's success rate and needs many episodes there, not in every round).
+    pub last: Option<(usize, usize)>,
+}
+
+impl RoundEval {
+    /// `episodes` episodes from `seed` after every round.
+    pub fn every(env: EnvKind, episodes: usize, seed: u64) -> Self {
+        RoundEval {
+            env,
+            episodes,
+            seed,
+            last: None,
+        }
+    }
+
+    /// The episodes after round `r`.
+    pub fn episodes_after(&self, r: usize) -> usize {
+        match self.last {
+            Some((round, n)) if round == r => n,
+            _ => self.episodes,
+        }
+    }
+}
+
 /// Runs the protocol on the rounds of `set` (at most `rounds`), reporting through `on`.
-/// With `eval = Some((env, episodes, seed))` θ is evaluated in MuJoCo after every round.
+/// With `eval` θ is evaluated in MuJoCo after every round.
 pub fn run_protocol(
     reference: Reference,
     set: &PreferenceSet,
     data: SegmentWindows,
     cfg: &AlignConfig,
     rounds: usize,
-    eval: Option<(EnvKind, usize, u64)>,
+    eval: Option<RoundEval>,
     on: impl FnMut(Event<'_>),
 ) -> Result<Vec<RoundResult>, ProtocolError> {
     run_protocol_from(reference, set, data, cfg, rounds, eval, None, on)
@@ -211,7 +245,7 @@ pub fn run_protocol_from(
     data: SegmentWindows,
     cfg: &AlignConfig,
     rounds: usize,
-    eval: Option<(EnvKind, usize, u64)>,
+    eval: Option<RoundEval>,
     resume: Option<Resume>,
     mut on: impl FnMut(Event<'_>),
 ) -> Result<Vec<RoundResult>, ProtocolError> {
@@ -286,10 +320,10 @@ pub fn run_protocol_from(
             })
             .collect();
         let eval = match eval {
-            Some((env, episodes, seed)) if episodes > 0 => Some(al.policy().evaluate_observed(
-                env,
-                episodes,
-                seed,
+            Some(e) if e.episodes_after(r) > 0 => Some(al.policy().evaluate_observed(
+                e.env,
+                e.episodes_after(r),
+                e.seed,
                 &mut |frame| on(Event::Frame { round: r, frame }),
             )?),
             _ => None,
@@ -331,4 +365,23 @@ fn mean_terms(ts: &[Terms]) -> Terms {
         m.saturated += t.saturated / n;
     }
     m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_the_named_last_round_gets_its_own_episode_count() {
+        let e = RoundEval {
+            last: Some((3, 50)),
+            ..RoundEval::every(EnvKind::Lift, 10, 42)
+        };
+        let n: Vec<usize> = (0..5).map(|r| e.episodes_after(r)).collect();
+        assert_eq!(n, vec![10, 10, 10, 50, 10]);
+        assert_eq!(
+            RoundEval::every(EnvKind::Lift, 10, 42).episodes_after(3),
+            10
+        );
+    }
 }

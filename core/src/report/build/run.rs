@@ -290,7 +290,12 @@ pub fn run(dir: &Path) -> Result<Report, ReportError> {
                 Some(&m) => Cell::Stat {
                     mean: m,
                     std: s.and_then(|s| s.get(r).copied()).unwrap_or(0.0),
-                    n: cfg.eval.episodes,
+                    // The last round ran `final_episodes` when that is set.
+                    n: if r + 1 == nr {
+                        cfg.eval.final_count()
+                    } else {
+                        cfg.eval.episodes
+                    },
                 },
                 None => Cell::Empty,
             };

@@ -38,8 +38,9 @@ pub struct TrainResult {
     pub contradicting: Vec<f64>,
 }
 
-/// The reference evaluated before alignment (`cfg.eval.episodes` episodes from
-/// `cfg.eval.seed`; `None` when evaluation is off), its states shown as round-less frames.
+/// The reference evaluated before alignment (`cfg.eval.final_count()` episodes from
+/// `cfg.eval.seed`, as many as the last round's, which it is compared with; `None` when
+/// evaluation is off), its states shown as round-less frames.
 pub(super) fn reference(
     cfg: &TrainConfig,
     env: EnvKind,
@@ -49,9 +50,10 @@ pub(super) fn reference(
     if cfg.eval.episodes == 0 {
         return Ok(None);
     }
-    let e = reference.evaluate_observed(env, cfg.eval.episodes, cfg.eval.seed, &mut |frame| {
-        progress(Progress::Frame { round: None, frame })
-    })?;
+    let e =
+        reference.evaluate_observed(env, cfg.eval.final_count(), cfg.eval.seed, &mut |frame| {
+            progress(Progress::Frame { round: None, frame })
+        })?;
     Ok(Some(e))
 }
 

@@ -13,7 +13,7 @@ use super::labels::{preferences, preferences_of, store_rows};
 use super::prior;
 use super::reference::{reference, reference_key, reference_rollouts};
 use super::settings::{env_of, TrainConfig};
-use crate::align::protocol::{run_protocol_from, Event, Resume, RoundResult};
+use crate::align::protocol::{run_protocol_from, Event, Resume, RoundEval, RoundResult};
 use crate::align::quality::{round_quality, RoundInputs};
 use crate::align::train::Reference;
 use crate::data::prefs::PreferenceSet;
@@ -261,7 +261,11 @@ pub fn train_rounds(
             io_err.get_or_insert(e);
         }
     };
-    let eval = (cfg.eval.episodes > 0).then_some((env, cfg.eval.episodes, cfg.eval.seed));
+    // The last round is the run's (`rounds`), not this slice's `limit`.
+    let eval = (cfg.eval.episodes > 0).then_some(RoundEval {
+        last: Some((rounds - 1, cfg.eval.final_count())),
+        ..RoundEval::every(env, cfg.eval.episodes, cfg.eval.seed)
+    });
     let results = run_protocol_from(
         reference,
         &set,

@@ -121,14 +121,27 @@ impl Default for LabelSettings {
 pub struct EvalSettings {
     /// Episodes after every round (0: no evaluation).
     pub episodes: usize,
+    /// Episodes after the last round and of the reference before alignment, where the
+    /// reported numbers come from (unset: `episodes`). A study sets e.g. `episodes = 10`,
+    /// `final_episodes = 50`: the per-round curve stays, at a fraction of the episodes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub final_episodes: Option<usize>,
     /// Seed of the evaluation episodes.
     pub seed: u64,
+}
+
+impl EvalSettings {
+    /// Episodes of the last round's and the reference's evaluation.
+    pub fn final_count(&self) -> usize {
+        self.final_episodes.unwrap_or(self.episodes)
+    }
 }
 
 impl Default for EvalSettings {
     fn default() -> Self {
         EvalSettings {
             episodes: 5,
+            final_episodes: None,
             seed: 42,
         }
     }
