@@ -533,6 +533,12 @@ pub struct LabelArgs {
     /// reference's rollouts; each episode then keeps one prior over all its pairs).
     #[arg(long, default_value = "segment", value_parser = ["segment", "trajectory"])]
     pub unit: String,
+    /// With --unit trajectory on manipulation data, where a success ends the episode: score
+    /// an episode that ends in a terminal row before this many rows as if its last reward
+    /// went on to here (400 for Lift, Can, Square; `uapa train` does this itself). Without
+    /// it the shaped rewards' plain sum ranks slow episodes and failures first.
+    #[arg(long, value_name = "ROWS")]
+    pub horizon: Option<usize>,
     /// Seed.
     #[arg(long, default_value_t = 42)]
     pub seed: u64,

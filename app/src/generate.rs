@@ -273,6 +273,7 @@ pub fn label(a: LabelArgs) -> Result<()> {
         noise,
         scheme: annotators::Scheme::parse(&a.scheme).map_err(|e| anyhow!(e))?,
         unit: annotators::Unit::parse(&a.unit).map_err(|e| anyhow!(e))?,
+        horizon: a.horizon,
         seed: a.seed,
     };
     let rec = crate::record::open(&a.record, "uapa label")?;

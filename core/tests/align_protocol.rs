@@ -27,6 +27,7 @@ fn fixture() -> (TrajectoryStore, PreferenceSet) {
         noise: vec![Noise::None],
         scheme: Default::default(),
         unit: Default::default(),
+        horizon: None,
         seed: 1,
     };
     let (set, _) = label(&g_store, &ls).unwrap();
@@ -224,6 +225,7 @@ fn divergence_is_a_named_error() {
         noise: vec![Noise::None],
         scheme: Default::default(),
         unit: Default::default(),
+        horizon: None,
         seed: 1,
     };
     let (set, _) = label(&store, &ls).unwrap();

@@ -38,6 +38,7 @@ fn fixture() -> Fixture {
         noise: vec![Noise::None],
         scheme: Default::default(),
         unit: Default::default(),
+        horizon: None,
         seed: 3,
     };
     let (set, _) = label(&store, &ls).unwrap();

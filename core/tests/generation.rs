@@ -238,6 +238,7 @@ fn labelled(
         noise: vec![Noise::parse(noise).unwrap()],
         scheme: Scheme::AllGroups,
         unit: Unit::Segment,
+        horizon: None,
         seed: 42,
     };
     let (set, stats) = label(&g.store, &spec).unwrap();
@@ -279,6 +280,7 @@ fn group_per_round_gives_one_label_per_pair_per_round_at_the_papers_flip_rate() 
         noise: vec![Noise::parse(noise).unwrap()],
         scheme,
         unit: Unit::Segment,
+        horizon: None,
         seed: 42,
     };
     let (set, stats) = label(&g.store, &spec(Scheme::GroupPerRound, "reversal:0.2:0.5")).unwrap();
@@ -487,6 +489,7 @@ fn trajectory_pairs_compare_whole_episodes_that_recur_across_pairs() {
         noise: vec![Noise::None],
         scheme: Scheme::GroupPerRound,
         unit: Unit::Trajectory,
+        horizon: None,
         seed: 7,
     };
     let (set, _) = label(&g.store, &spec).unwrap();
@@ -525,4 +528,98 @@ fn trajectory_pairs_compare_whole_episodes_that_recur_across_pairs() {
         label(&g.store, &too_many),
         Err(LabelError::TooFewTrajectories { .. })
     ));
+}
+
+/// Three manipulation-like episodes: a quick success (3 rows, terminal, ending at reward
+/// 1), a slow success (6 rows) and a failure that runs to the horizon (10 rows of 0.4, a
+/// time-out). Their plain sums rank the failure first and the slow success above the quick.
+fn success_store() -> TrajectoryStore {
+    let rewards: Vec<f32> = [0.3, 0.6, 1.0]
+        .into_iter()
+        .chain([0.2, 0.3, 0.4, 0.5, 0.6, 1.0])
+        .chain([0.4; 10])
+        .collect();
+    let n = rewards.len();
+    let mut terminals = vec![false; n];
+    let mut timeouts = vec![false; n];
+    terminals[2] = true;
+    terminals[8] = true;
+    timeouts[n - 1] = true;
+    TrajectoryStore {
+        observations: uapa_core::data::store::Matrix::new(n, 1, vec![0.0; n]).unwrap(),
+        actions: uapa_core::data::store::Matrix::new(n, 1, vec![0.0; n]).unwrap(),
+        episodes: TrajectoryStore::episodes_from_flags(&terminals, &timeouts, Some(&rewards)),
+        rewards: Some(rewards),
+        terminals,
+        timeouts,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn padded_returns_rank_successes_by_speed_and_above_failures() {
+    let st = success_store();
+    let h = 10;
+    // By hand: 1.9 + 7·1.0; 3.0 + 4·1.0; the failure ends in a time-out: its plain 4.0.
+    let quick = st.padded_return(0, 3, h).unwrap();
+    let slow = st.padded_return(3, 6, h).unwrap();
+    let fail = st.padded_return(9, 10, h).unwrap();
+    assert!((quick - 8.9).abs() < 1e-6, "{quick}");
+    assert!((slow - 7.0).abs() < 1e-6, "{slow}");
+    assert!((fail - 4.0).abs() < 1e-6, "{fail}");
+    // The plain sums are the other way round.
+    let plain = |s, n| st.segment_return(s, n).unwrap();
+    assert!(plain(9, 10) > plain(3, 6) && plain(3, 6) > plain(0, 3));
+
+    let spec = |horizon| LabelSpec {
+        groups: 1,
+        rounds: 1,
+        voters: 1,
+        pairs: 3,
+        segment_len: 2,
+        noise: vec![Noise::None],
+        scheme: Scheme::GroupPerRound,
+        unit: Unit::Trajectory,
+        horizon,
+        seed: 3,
+    };
+    // Noise-free whole-episode votes: the first of each pair wins iff it scores higher.
+    let wins = |set: &uapa_core::PreferenceSet, score: &dyn Fn(u64) -> f64| {
+        set.pairs.iter().all(|p| {
+            let (a, b) = (&set.segments[p.a as usize], &set.segments[p.b as usize]);
+            let y = uapa_core::align::data::round_pairs(set, 0, Default::default())
+                .into_iter()
+                .find(|(q, _)| set.pairs[*q as usize] == *p)
+                .unwrap()
+                .1;
+            (y > 0.5) == (score(a.start) > score(b.start))
+        })
+    };
+    let by_start = |s: u64| match s {
+        0 => quick,
+        3 => slow,
+        _ => fail,
+    };
+    let (padded, _) = label(&st, &spec(Some(h))).unwrap();
+    assert_eq!(padded.pairs.len(), 3);
+    assert!(wins(&padded, &by_start));
+    assert_eq!(padded.metadata["annotators/horizon"], "10");
+    // The instruments read the set's horizon and score the episodes alike.
+    let r = uapa_core::diagnostics::posteriors::segment_returns(&padded, &st)
+        .unwrap()
+        .unwrap();
+    for (s, got) in padded.segments.iter().zip(r) {
+        assert!((got - by_start(s.start)).abs() < 1e-6);
+    }
+    // Without a horizon the plain sums decide: the failure wins its pairs.
+    let (plain_set, _) = label(&st, &spec(None)).unwrap();
+    let len_at = |s: u64| {
+        st.episodes
+            .iter()
+            .find(|e| e.start as u64 == s)
+            .unwrap()
+            .len
+    };
+    assert!(wins(&plain_set, &|s| plain(s as usize, len_at(s))));
+    assert!(!plain_set.metadata.contains_key("annotators/horizon"));
 }

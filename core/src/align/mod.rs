@@ -38,6 +38,14 @@
 //!   repeats its own pair's votes. Tested in `core/tests/generation.rs`. Whole episodes are
 //!   long for the prior's transformer: `prior_max_tokens` reads a segment at every
 //!   ⌈len / budget⌉-th step (0, the default: every step; tested in `prior/model.rs`).
+//! - **What "return" means for a manipulation episode.** The paper compares trajectories by
+//!   return; our manipulation episodes end at their success (as robomimic's demos do), so
+//!   the plain sum of robosuite's shaped rewards grows with the time taken: on Lift rollouts
+//!   of the reference every failure outscored every success. Whole-episode labels of a
+//!   manipulation task therefore score a success as if its last reward were held to the
+//!   horizon (`TrajectoryStore::padded_return`, `uapa label --horizon`; the set records
+//!   `annotators/horizon` and the instruments read it). Our choice, not the paper's text;
+//!   tested in `core/tests/generation.rs`.
 //! - **The reference** is BC on the whole dataset (the preference segments are a subset of
 //!   it); Algorithm 1 says BC on D_pref.
 //! - **Baselines.** Diffusion-DPO uses the per-window mean of the error differences,

@@ -298,6 +298,24 @@ impl TrajectoryStore {
             .map(|s| s.iter().map(|&x| x as f64).sum())
     }
 
+    /// [`Self::segment_return`] of rows `start..start+len`, and for rows that end at a
+    /// terminal row with fewer than `horizon` of them, their last reward once more for each
+    /// missing row. A manipulation episode ends at its success (as robomimic's do), so the
+    /// plain sum of its shaped rewards grows with the time it took: on Lift rollouts every
+    /// failure (400 rows of partial reward) outscored every success. Padding scores a
+    /// success as if it had been held to the horizon, so sooner is better and any success
+    /// beats a failure whose last reward is lower. Locomotion terminals are falls: never
+    /// pad those.
+    pub fn padded_return(&self, start: usize, len: usize, horizon: usize) -> Option<f64> {
+        let sum = self.segment_return(start, len)?;
+        let last = start + len.checked_sub(1)?;
+        if len >= horizon || !self.terminals.get(last).copied().unwrap_or(false) {
+            return Some(sum);
+        }
+        let r = self.rewards.as_ref()?[last] as f64;
+        Some(sum + (horizon - len) as f64 * r)
+    }
+
     /// Checks the invariants every reader promises: equal column lengths and episodes that
     /// tile the rows. Returns a description of the first violation.
     pub fn check(&self) -> Result<(), String> {

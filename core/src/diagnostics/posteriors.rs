@@ -143,14 +143,20 @@ pub fn segment_returns(
         return Ok(None);
     };
     let q = index_rows(set, store);
+    // Whole-episode labels that padded successes to a horizon: score them the same way.
+    let horizon = set
+        .metadata
+        .get(crate::labels::annotators::HORIZON_KEY)
+        .and_then(|h| h.parse::<usize>().ok());
     let mut out = Vec::with_capacity(set.segments.len());
     for (i, s) in set.segments.iter().enumerate() {
         let (a, b) = (s.start as usize, s.start as usize + s.len as usize);
-        let sum = match &q {
-            Some(q) => q
+        let sum = match (&q, horizon) {
+            (Some(q), _) => q
                 .get(a..b)
                 .map(|rows| rows.iter().map(|&k| r[k] as f64).sum()),
-            None => r.get(a..b).map(|x| x.iter().map(|&v| v as f64).sum()),
+            (None, Some(h)) if b <= r.len() => store.padded_return(a, b - a, h),
+            (None, _) => r.get(a..b).map(|x| x.iter().map(|&v| v as f64).sum()),
         };
         out.push(sum.ok_or(i as u32)?);
     }

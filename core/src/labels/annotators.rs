@@ -221,9 +221,17 @@ pub struct LabelSpec {
     pub scheme: Scheme,
     /// What a pair compares: random segments or whole episodes.
     pub unit: Unit,
+    /// Whole episodes only: score an episode that ends at a terminal row before this many
+    /// rows as if its last reward went on to here ([`TrajectoryStore::padded_return`]; for
+    /// manipulation, where a success ends the episode). `None`: the plain sum of rewards.
+    pub horizon: Option<usize>,
     /// Seed.
     pub seed: u64,
 }
+
+/// Metadata key of a set whose whole-episode labels padded successes to this horizon
+/// ([`LabelSpec::horizon`]).
+pub const HORIZON_KEY: &str = "annotators/horizon";
 
 /// Ground truth of what the scripted groups did, for checking noise statistics.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -390,7 +398,11 @@ pub fn label(
         Unit::Segment => segment_pairs(store, l, spec.pairs, &mut rng)?,
         Unit::Trajectory => trajectory_pairs(store, spec.pairs, &mut rng)?,
     };
-    let seg_ret = |(s, n): (usize, usize)| rewards[s..s + n].iter().map(|&r| r as f64).sum::<f64>();
+    let horizon = spec.horizon.filter(|_| spec.unit == Unit::Trajectory);
+    let seg_ret = |(s, n): (usize, usize)| match horizon {
+        Some(h) => store.padded_return(s, n, h).unwrap_or(f64::NAN),
+        None => rewards[s..s + n].iter().map(|&r| r as f64).sum::<f64>(),
+    };
     let rets: Vec<(f64, f64)> = pairs
         .iter()
         .map(|&[a, b]| (seg_ret(a), seg_ret(b)))
@@ -435,6 +447,11 @@ pub fn label(
             .metadata
             .insert("annotators/unit".into(), "trajectory".into()),
     };
+    if let Some(h) = horizon {
+        // Read back by `diagnostics::posteriors::segment_returns`, so the instruments score
+        // episodes as the labels did.
+        set.metadata.insert(HORIZON_KEY.into(), h.to_string());
+    }
     set.metadata
         .insert("annotators/seed".into(), spec.seed.to_string());
     set.metadata

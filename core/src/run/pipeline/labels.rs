@@ -35,7 +35,16 @@ pub(super) fn preferences_of(
         return Ok((set, cfg.data.labels.clone()));
     }
     let l = &cfg.data.label;
+    // Manipulation episodes end at their success: whole-episode labels pad successes to
+    // the task's horizon (`TrajectoryStore::padded_return`).
+    let horizon = crate::envs::EnvKind::parse(&cfg.data.env)
+        .filter(|e| e.is_manipulation() && l.unit == crate::labels::annotators::Unit::Trajectory)
+        .map(|e| e.horizon());
     let mut key = serde_json::to_vec(l).expect("serialisable");
+    if let Some(h) = horizon {
+        // Sets labelled before the padding existed ranked failures first: a new key.
+        key.extend_from_slice(format!("padded{h}").as_bytes());
+    }
     if let Some(sha) = store_sha {
         key.extend_from_slice(sha.as_bytes());
     }
@@ -59,6 +68,7 @@ pub(super) fn preferences_of(
         noise,
         scheme: l.scheme,
         unit: l.unit,
+        horizon,
         seed: l.seed,
     };
     let (set, _) = label(store, &spec)?;
