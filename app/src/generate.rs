@@ -255,6 +255,9 @@ fn scripted(
 
 /// `uapa label`.
 pub fn label(a: LabelArgs) -> Result<()> {
+    if a.horizon.is_some() && a.unit != "trajectory" {
+        bail!("--horizon pads whole episodes only: add --unit trajectory (or drop --horizon)");
+    }
     let Loaded::Store { store, .. } = inspect::load(&a.dataset)? else {
         bail!("{} holds labels, not a dataset", a.dataset.display());
     };

@@ -250,6 +250,24 @@ fn bad_paths_fail_with_a_message_not_a_panic() {
 
     let o = run(&["export", junk.to_str().unwrap(), "--to", "x.xlsx"]);
     assert_eq!(o.status.code(), Some(1));
+
+    // --horizon pads whole episodes: with random segments it would do nothing, so it is
+    // refused before any file is read.
+    let out = dir.path().join("p.json");
+    let o = run(&[
+        "label",
+        missing.to_str().unwrap(),
+        "--horizon",
+        "400",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        text(&o.stderr).contains("--unit trajectory"),
+        "{}",
+        text(&o.stderr)
+    );
 }
 
 #[test]
