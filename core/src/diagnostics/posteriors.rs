@@ -155,8 +155,8 @@ pub fn segment_returns(
             (Some(q), _) => q
                 .get(a..b)
                 .map(|rows| rows.iter().map(|&k| r[k] as f64).sum()),
-            (None, Some(h)) if b <= r.len() => store.padded_return(a, b - a, h),
-            (None, _) => r.get(a..b).map(|x| x.iter().map(|&v| v as f64).sum()),
+            (None, Some(h)) => store.padded_return(a, b - a, h),
+            (None, None) => store.segment_return(a, b - a),
         };
         out.push(sum.ok_or(i as u32)?);
     }

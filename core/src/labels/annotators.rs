@@ -399,9 +399,12 @@ pub fn label(
         Unit::Trajectory => trajectory_pairs(store, spec.pairs, &mut rng)?,
     };
     let horizon = spec.horizon.filter(|_| spec.unit == Unit::Trajectory);
-    let seg_ret = |(s, n): (usize, usize)| match horizon {
-        Some(h) => store.padded_return(s, n, h).unwrap_or(f64::NAN),
-        None => rewards[s..s + n].iter().map(|&r| r as f64).sum::<f64>(),
+    let seg_ret = |(s, n): (usize, usize)| {
+        match horizon {
+            Some(h) => store.padded_return(s, n, h),
+            None => store.segment_return(s, n),
+        }
+        .expect("pairs lie inside the store, which has rewards")
     };
     let rets: Vec<(f64, f64)> = pairs
         .iter()
