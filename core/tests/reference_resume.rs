@@ -1,13 +1,18 @@
+//! The shared BC reference of an experiment's cells.
+//!
 //! Regression (found while starting the Lift study): the shared BC reference was trained in
 //! one go, so a kill lost all of its steps. It now keeps a complete checkpoint every
 //! `CHECKPOINT_EVERY` steps and resumes from it: a reference interrupted after its first
 //! checkpoint ends with exactly the weights of an uninterrupted one.
+//!
+//! Its evaluation is cached beside it (every cell of a seed used to roll the same reference
+//! out again): a run that reads the cache reports what a fresh evaluation gives.
 
 mod common;
 
 use uapa_core::align::train::Reference;
 use uapa_core::envs::datasets::DatasetKind;
-use uapa_core::run::pipeline::{reference, Progress, TrainConfig};
+use uapa_core::run::pipeline::{prepare, reference, train, Progress, TrainConfig};
 
 /// The reference's ε-predictions on a fixed input: equal weights give equal bits.
 fn outputs(r: &Reference) -> Vec<f32> {
@@ -83,4 +88,58 @@ fn walk(dir: &std::path::Path) -> Vec<String> {
         }
     }
     out
+}
+
+/// The `Progress::Line`s a call reports.
+fn lines_of<T>(f: impl FnOnce(&mut dyn FnMut(Progress<'_>)) -> T) -> (T, Vec<String>) {
+    let mut lines = Vec::new();
+    let out = f(&mut |p| {
+        if let Progress::Line(l) = p {
+            lines.push(l);
+        }
+    });
+    (out, lines)
+}
+
+#[test]
+fn a_cached_reference_evaluation_reports_what_a_fresh_one_does() {
+    let base = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../presets/quick.toml"),
+    )
+    .unwrap();
+    let cfg: TrainConfig = toml::from_str(&base).unwrap();
+    let work = tempfile::tempdir().unwrap();
+    let evaluating = |lines: &[String]| {
+        lines
+            .iter()
+            .filter(|l| l.starts_with("evaluating the reference"))
+            .count()
+    };
+    // The shared stage evaluates the reference once ...
+    let (r, lines) = lines_of(|p| prepare(&cfg, work.path(), p));
+    r.unwrap();
+    assert_eq!(evaluating(&lines), 1, "{lines:?}");
+    let cache: Vec<_> = walk(work.path())
+        .into_iter()
+        .filter(|p| p.contains("refeval-hopper-2-"))
+        .collect();
+    assert_eq!(cache.len(), 1, "{cache:?}");
+    // ... and a cell reads it.
+    let out = tempfile::tempdir().unwrap();
+    let (cached, lines) = lines_of(|p| train(&cfg, &out.path().join("a"), work.path(), p));
+    let cached = cached.unwrap();
+    assert_eq!(evaluating(&lines), 0, "{lines:?}");
+    // Without the cache the same run evaluates afresh and reports the same numbers.
+    std::fs::remove_file(&cache[0]).unwrap();
+    let (fresh, lines) = lines_of(|p| train(&cfg, &out.path().join("b"), work.path(), p));
+    let fresh = fresh.unwrap();
+    assert_eq!(evaluating(&lines), 1, "{lines:?}");
+    assert!(cached.reference_return.is_some());
+    assert_eq!(cached, fresh);
+    // A different episode count is another evaluation, not the cached one.
+    let mut more = cfg.clone();
+    more.eval.episodes = 3;
+    let (r, lines) = lines_of(|p| prepare(&more, work.path(), p));
+    r.unwrap();
+    assert_eq!(evaluating(&lines), 1, "{lines:?}");
 }

@@ -6,7 +6,7 @@
 //! | path | content |
 //! |---|---|
 //! | `experiment.toml` | the resolved [`ExperimentConfig`] |
-//! | `shared/` | data, labels and BC references shared by the cells |
+//! | `shared/` | data, labels, BC references and their evaluations (`refeval-*.json`) shared by the cells |
 //! | `cells/<method>-<noise>-s<seed>/` | one alignment run directory per cell (`<method>-<variant>-<noise>-s<seed>` when the grid has `variants`) |
 //! | `results.parquet`, `results.csv`, `results.md` | one row per cell / the table |
 //!

@@ -1,13 +1,17 @@
 //! Stage 6, evaluation: the reference before alignment and the summary of a finished run
 //! (`results.json`); the rounds' own evaluations run inside the protocol.
 
+use std::path::{Path, PathBuf};
+
 use serde::{Deserialize, Serialize};
 
+use super::data::sha_of;
 use super::events::{PipelineError, Progress};
 use super::settings::TrainConfig;
 use crate::align::protocol::RoundResult;
 use crate::align::train::Reference;
 use crate::envs::EnvKind;
+use crate::io::{write_atomic, ReadError};
 use crate::policy::eval::Evaluation;
 
 /// What a finished `uapa train` reports (`results.json`).
@@ -41,20 +45,68 @@ pub struct TrainResult {
 /// The reference evaluated before alignment (`cfg.eval.final_count()` episodes from
 /// `cfg.eval.seed`, as many as the last round's, which it is compared with; `None` when
 /// evaluation is off), its states shown as round-less frames.
+///
+/// The evaluation is cached in `work` beside the reference (keyed by the reference's key,
+/// the environment, the episode count and the seed): every cell of an experiment with the
+/// same seed has the same reference and would otherwise roll it out again (on Lift, 50 of a
+/// cell's 130 evaluation episodes), and so would each resumed slice. A cached evaluation
+/// shows no frames. The episodes are seeded, so a cached and a fresh evaluation agree
+/// (tested).
 pub(super) fn reference(
     cfg: &TrainConfig,
     env: EnvKind,
     reference: &Reference,
+    reference_key: &str,
+    work: &Path,
     progress: &mut dyn FnMut(Progress<'_>),
 ) -> Result<Option<Evaluation>, PipelineError> {
     if cfg.eval.episodes == 0 {
         return Ok(None);
     }
-    let e =
-        reference.evaluate_observed(env, cfg.eval.final_count(), cfg.eval.seed, &mut |frame| {
-            progress(Progress::Frame { round: None, frame })
-        })?;
+    let (n, seed) = (cfg.eval.final_count(), cfg.eval.seed);
+    let p = reference_eval_path(work, env, reference_key, n, seed);
+    if let Some(e) = cached(&p) {
+        return Ok(Some(e));
+    }
+    progress(Progress::Line(format!(
+        "evaluating the reference: {n} episodes"
+    )));
+    let e = reference.evaluate_observed(env, n, seed, &mut |frame| {
+        progress(Progress::Frame { round: None, frame })
+    })?;
+    std::fs::create_dir_all(work).map_err(|err| ReadError::io(work, err))?;
+    let json = serde_json::to_vec_pretty(&e).expect("an evaluation serialises");
+    write_atomic(&p, &json).map_err(|err| ReadError::io(&p, err))?;
     Ok(Some(e))
+}
+
+/// Where [`reference`] caches the evaluation of the reference with key `reference_key`.
+fn reference_eval_path(
+    work: &Path,
+    env: EnvKind,
+    reference_key: &str,
+    episodes: usize,
+    seed: u64,
+) -> PathBuf {
+    let tag = sha_of(
+        format!(
+            "{reference_key}eval-v1{}episodes{episodes}seed{seed}",
+            env.d4rl_name()
+        )
+        .as_bytes(),
+    );
+    work.join(format!(
+        "refeval-{}-{episodes}-{}.json",
+        env.d4rl_name(),
+        &tag[..12]
+    ))
+}
+
+/// The evaluation cached at `p`, if it exists and reads; one that does not read (a file cut
+/// short by hand) is evaluated again and overwritten.
+fn cached(p: &Path) -> Option<Evaluation> {
+    let bytes = std::fs::read(p).ok()?;
+    serde_json::from_slice(&bytes).ok()
 }
 
 /// The line printed for a round's evaluation, if it had one.

@@ -15,7 +15,7 @@
 //! | 5. the alignment rounds as a run directory | `rounds` ([`train_rounds`]) |
 //! | 6. evaluation and `results.json` | `eval` ([`TrainResult`]) |
 //!
-//! Shared inputs (generated data, labels, BC references) are cached in a work folder keyed
+//! Shared inputs (generated data, labels, BC references and their evaluations) are cached in a work folder keyed
 //! by their settings, so the cells of an experiment reuse them and a rerun recomputes
 //! nothing that exists.
 //!
@@ -60,8 +60,9 @@ pub use settings::{
 
 use crate::io::sha256_file;
 
-/// Fills the cache in `work` with what [`train`] of `cfg` needs: the dataset, the labels and
-/// the BC reference of its seed and policy class. Cells run in parallel afterwards find them.
+/// Fills the cache in `work` with what [`train`] of `cfg` needs: the dataset, the labels,
+/// the BC reference of its seed and policy class and the reference's evaluation. Cells run
+/// in parallel afterwards find them.
 pub fn prepare(
     cfg: &TrainConfig,
     work: &Path,
@@ -78,14 +79,15 @@ pub fn prepare(
         work,
         progress,
     )?;
+    let key = reference_key(cfg, &sha, cfg.align.method.gaussian(), cfg.align.seed);
+    let env = env_of(cfg)?;
     if cfg.data.rollouts > 0 {
-        let env = env_of(cfg)?;
-        let key = reference_key(cfg, &sha, cfg.align.method.gaussian(), cfg.align.seed);
         let (ro, _, ro_sha) = reference_rollouts(cfg, env, &r, &key, work, progress)?;
         preferences_of(cfg, &ro, Some(&ro_sha), work)?;
     } else {
         preferences(cfg, &store, work)?;
     }
+    eval::reference(cfg, env, &r, &key, work, progress)?;
     Ok(())
 }
 

@@ -70,6 +70,7 @@ pub fn train_rounds(
     let drift_sample =
         crate::align::drift::held_out(&store, &reference, covered.as_deref(), DRIFT_WINDOWS, seed);
     let drift_reference = reference.clone();
+    let ref_data_sha = data_sha.clone();
     // The trajectories that are labelled and aligned on: the data, or (the paper's protocol
     // for manipulation) rollouts of the reference trained on it.
     let (store, data_path, data_sha, set, label_paths) = match own_labels {
@@ -136,7 +137,8 @@ pub fn train_rounds(
     run.write_status(&status("prior", first * cfg.align.steps, false))?;
     run.truncate_metrics(first * cfg.align.steps)?;
     let limit = stop_after.map_or(rounds, |n| (first + n).min(rounds));
-    let reference_eval = eval::reference(cfg, env, &reference, progress)?;
+    let ref_key = reference_key(cfg, &ref_data_sha, method.gaussian(), seed);
+    let reference_eval = eval::reference(cfg, env, &reference, &ref_key, work, progress)?;
     progress(Progress::Phase {
         name: method.name(),
         of: total,
