@@ -69,7 +69,8 @@ pub(super) fn reference(
         return Ok(Some(e));
     }
     progress(Progress::Line(format!(
-        "evaluating the reference: {n} episodes"
+        "evaluating the reference: {n} episode{}",
+        if n == 1 { "" } else { "s" }
     )));
     let e = reference.evaluate_observed(env, n, seed, &mut |frame| {
         progress(Progress::Frame { round: None, frame })
