@@ -82,6 +82,8 @@ pub(super) fn reference(
 }
 
 /// Where [`reference`] caches the evaluation of the reference with key `reference_key`.
+/// The `eval-v1` in the key is the evaluation's version: raise it when what an evaluation
+/// measures changes (episode seeding, success test), so old caches are not read as new.
 fn reference_eval_path(
     work: &Path,
     env: EnvKind,
