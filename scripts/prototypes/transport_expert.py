@@ -17,7 +17,8 @@ State on 2026-12-21 (noiseless, horizon 700):
 - robot0 grasps the hammer next to its head (0.065-0.078 from the handle centre), rises
   until its lowest point clears the walls, then turns it so the head points at itself (-y)
   and presents the handle centre at (0, 0, 1.02). Reached on seeds 0, 7 and 9 in some
-  versions; in this (last) version no seed of 0, 1, 7, 9 completes.
+  versions; in this (last) version no seed of 0, 1, 7, 9 completes: seed 7 arrives turned
+  but tilted 43° head-down (the turn shifts the grasp), seed 0 drops the hammer in the lift.
 - Why grasps fail: the hammer is light (0.049 kg, centre of mass 0.053 from the handle centre
   towards the head) and MuJoCo's default contacts (condim 3) have no torsional friction, so a
   grasp across the handle is a free pivot about the fingers' axis. Grasped 2 cm short of the
@@ -31,7 +32,9 @@ State on 2026-12-21 (noiseless, horizon 700):
   slips out on most seeds. One version (robot1 at P - 0.05 u, robot0 rising while opening)
   completed seed 0 at step 328 and failed seed 9 on the slip. The "held" tests (closed gap,
   distance to the handle segment) flicker while the hammer swings and send an arm back to
-  grasping (opening): they need wide thresholds. Next to try: a pitched presenting hand
+  grasping (opening): they need wide thresholds. After letting go, robot0 must open in place
+  and rise: backing off towards -y drags its fingers into the head (on its side of the
+  grasp) and pulls the hammer out of robot1's hand. Next to try: a pitched presenting hand
   (issue 25's hint), setting contact condim 4/6 is NOT an option (it changes the task).
 Facts measured here: OSC_POSE deltas are in the world frame for both arms (robosuite 1.4.1);
 finger closing axis = eef yaw - 90° for both arms; the handle axis is the payload quaternion's
@@ -116,13 +119,21 @@ class Transport:
             return s.grasp(e0,q0,g0,L,yaw(Lq)+math.pi/2,math.pi,closed_thr=0.03)
         if held1 or p_in:
             # let go and retreat
-            if g0<0.07 and np.linalg.norm(P-e0)<0.12: return [0,-0.3 if g0>0.05 else 0,0,0,0,0,-1.0]
+            # open in place, then straight up: the head is on this side of the grasp, and
+            # moving towards -y would drag the fingers into it
+            if g0<0.06 and seg(e0,P,u)<0.05: return [0,0,0,0,0,0,-1.0]
+            if e0[2]<1.2: return [0,0,1.0,0,0,0,-1.0]
             goal=np.array([0.0,-0.45,1.15]); return toward(goal-e0,-1.0)
         if held0:
-            if low<0.97: return [0,0,1.0,0,0,0,1.0]
-            goal=HANDOVER.copy()
-            a=s.carry(e0,P,goal,1.0)
-            if low>1.0: a[5]=turn(wrap(-math.pi/2-hyaw,2*math.pi))
+            if low<0.97: return [0,0,0.5,0,0,0,1.0]
+            err=wrap(-math.pi/2-hyaw,2*math.pi)
+            if abs(err)>0.3:
+                # turn the head towards robot0 high up, before travelling
+                a=[0,0,p(1.10-P[2]),0,0,0,1.0]
+                if low>1.0: a[5]=turn(err)
+                return a
+            a=s.carry(e0,P,HANDOVER.copy(),1.0)
+            a[5]=turn(err)
             return a
         return s.grasp(e0,q0,g0,G0,hyaw,math.pi,lift=0.005)
     def arm1(s,o,P,G1,hyaw,T,Tq,TB,XB,e1,q1,g1,t_in,held0,held1,p_in):
@@ -136,7 +147,7 @@ class Transport:
         if p_in:
             return [0,0,0.5,0,0,0,-1.0]
         if held1:
-            if g0_open(o) or not held0:
+            if (g0_open(o) and seg(e0,P,u)>0.06) or not held0:
                 goal=np.array([TB[0],TB[1],0.93])
                 d=goal-P
                 lowest=min(P[2]-0.13*abs(uz_of(o)), e1[2]-0.2)
