@@ -18,7 +18,10 @@ State on 2026-12-21 (noiseless, horizon 700):
   until its lowest point clears the walls, then turns it so the head points at itself (-y)
   and presents the handle centre at (0, 0, 1.02). Reached on seeds 0, 7 and 9 in some
   versions; in this (last) version no seed of 0, 1, 7, 9 completes: seed 7 arrives turned
-  but tilted 43° head-down (the turn shifts the grasp), seed 0 drops the hammer in the lift.
+  but tilted 43° head-down (the turn shifts the grasp), seed 0 drops the hammer in the lift,
+  seed 9 completes the hand-over at step ~350 (robot1 closed on the tail, robot0 open) and
+  the hammer then swings out of robot1's tail grasp within 50 steps: a tail grasp across the
+  handle does not survive the swing, whatever robot0 does.
 - Why grasps fail: the hammer is light (0.049 kg, centre of mass 0.053 from the handle centre
   towards the head) and MuJoCo's default contacts (condim 3) have no torsional friction, so a
   grasp across the handle is a free pivot about the fingers' axis. Grasped 2 cm short of the
@@ -83,7 +86,7 @@ class Transport:
         lid_home=np.hypot(*(L[:2]-s.start[:2]))<0.28 and L[2]>0.95
         held1 = 0.01<g1<CLOSED and seg(e1,P,u)<0.04 and P[2]>0.86
         held0 = 0.01<g0<CLOSED and seg(e0,P,u)<0.05 and P[2]>0.86
-        s.low=low
+        s.low=low; s.u=u
         s.dbg=(held0,held1,round(seg(e0,P,u),3),round(float(np.linalg.norm(e1-G1)),3))
         a0=s.arm0(o,P,G0,hyaw,L,Lq,e0,q0,g0,lid_home,held0,held1,p_in)
         a1=s.arm1(o,P,G1,hyaw,T,Tq,TB,XB,e1,q1,g1,t_in,held0,held1,p_in)
@@ -121,6 +124,7 @@ class Transport:
             # let go and retreat
             # open in place, then straight up: the head is on this side of the grasp, and
             # moving towards -y would drag the fingers into it
+            u=s.u
             if g0<0.06 and seg(e0,P,u)<0.05: return [0,0,0,0,0,0,-1.0]
             if e0[2]<1.2: return [0,0,1.0,0,0,0,-1.0]
             goal=np.array([0.0,-0.45,1.15]); return toward(goal-e0,-1.0)
@@ -147,6 +151,7 @@ class Transport:
         if p_in:
             return [0,0,0.5,0,0,0,-1.0]
         if held1:
+            u=s.u; e0=o[41:44]
             if (g0_open(o) and seg(e0,P,u)>0.06) or not held0:
                 goal=np.array([TB[0],TB[1],0.93])
                 d=goal-P
