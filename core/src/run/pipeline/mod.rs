@@ -15,9 +15,9 @@
 //! | 5. the alignment rounds as a run directory | `rounds` ([`train_rounds`]) |
 //! | 6. evaluation and `results.json` | `eval` ([`TrainResult`]) |
 //!
-//! Shared inputs (generated data, labels, BC references and their evaluations) are cached in a work folder keyed
-//! by their settings, so the cells of an experiment reuse them and a rerun recomputes
-//! nothing that exists.
+//! Shared inputs (generated data, labels, BC references and their evaluations) are cached
+//! in a work folder keyed by their settings, so the cells of an experiment reuse them and a
+//! rerun recomputes nothing that exists.
 //!
 //! Alignment run directories (version 1, beside the BC layout of [`crate::run::dir`]):
 //!

@@ -70,15 +70,15 @@ pub fn train_rounds(
     let drift_sample =
         crate::align::drift::held_out(&store, &reference, covered.as_deref(), DRIFT_WINDOWS, seed);
     let drift_reference = reference.clone();
-    let ref_data_sha = data_sha.clone();
+    // What identifies the reference (its cached rollouts and evaluation are keyed by it).
+    let ref_key = reference_key(cfg, &data_sha, method.gaussian(), seed);
     // The trajectories that are labelled and aligned on: the data, or (the paper's protocol
     // for manipulation) rollouts of the reference trained on it.
     let (store, data_path, data_sha, set, label_paths) = match own_labels {
         Some((set, paths)) => (store, data_path, data_sha, set, paths),
         None => {
-            let key = reference_key(cfg, &data_sha, method.gaussian(), seed);
             let (ro, ro_path, ro_sha) =
-                reference_rollouts(cfg, env, &reference, &key, work, progress)?;
+                reference_rollouts(cfg, env, &reference, &ref_key, work, progress)?;
             let (set, paths) = preferences_of(cfg, &ro, Some(&ro_sha), work)?;
             set.check_range(store_rows(&set, &ro), &ro_path)?;
             (ro, ro_path, ro_sha, set, paths)
@@ -137,7 +137,6 @@ pub fn train_rounds(
     run.write_status(&status("prior", first * cfg.align.steps, false))?;
     run.truncate_metrics(first * cfg.align.steps)?;
     let limit = stop_after.map_or(rounds, |n| (first + n).min(rounds));
-    let ref_key = reference_key(cfg, &ref_data_sha, method.gaussian(), seed);
     let reference_eval = eval::reference(cfg, env, &reference, &ref_key, work, progress)?;
     progress(Progress::Phase {
         name: method.name(),
