@@ -61,10 +61,8 @@ def toward(d,grip): return [p(d[0]),p(d[1]),p(d[2]),0,0,0,grip]
 
 CLOSED=0.036   # finger gap below which closed (hammer handle 3cm, trash 4cm, lid handle 2cm)
 HOVER=0.06
-CARRY=1.05     # carry height (bin walls top 0.951)
 WALL_CLEAR=1.02
 HANDOVER=np.array([0.0,0.0,1.02])  # where the hammer's handle centre is presented
-GRASP_OFF=0.055
 LID_DROP=np.array([0.52,-0.45])
 
 class Transport:
