@@ -35,7 +35,8 @@ State on 2026-12-21 (noiseless, horizon 700):
   slips out on most seeds. One version (robot1 at P - 0.05 u, robot0 rising while opening)
   completed seed 0 at step 328 and failed seed 9 on the slip. The "held" tests (closed gap,
   distance to the handle segment) flicker while the hammer swings and send an arm back to
-  grasping (opening): they need wide thresholds. After letting go, robot0 must open in place
+  grasping (opening): they need wide thresholds. `transport_handover.py` (same folder) tries
+  a side grasp for robot1 instead and completes 2-3 of 10 seeds. After letting go, robot0 must open in place
   and rise: backing off towards -y drags its fingers into the head (on its side of the
   grasp) and pulls the hammer out of robot1's hand. Next to try: a pitched presenting hand
   (issue 25's hint), setting contact condim 4/6 is NOT an option (it changes the task).
