@@ -18,6 +18,8 @@ def main(folder):
     manip = any(r["success"] not in ("", "NaN", "nan") and not math.isnan(float(r["success"]))
                 for r in rows)
     key = "success" if manip else "return"
+    # Success is stored as a share: print it in %, as the results tables do.
+    scale, unit = (100.0, " %") if manip else (1.0, "")
     by = defaultdict(list)
     refs = defaultdict(list)
     for r in rows:
@@ -30,12 +32,14 @@ def main(folder):
     for (m, v), xs in sorted(by.items()):
         mean = sum(xs) / len(xs)
         ref = sum(refs[(m, v)]) / len(xs)
-        print(f"| {m} | {v} | {len(xs)} | {mean:.1f} | {ref:.1f} | {mean - ref:+.1f} |")
+        print(f"| {m} | {v} | {len(xs)} | {scale * mean:.1f}{unit} | {scale * ref:.1f}{unit} "
+              f"| {scale * (mean - ref):+.1f} |")
+        # Ties keep the first variant in name order.
         if m not in best or mean > best[m][1]:
             best[m] = (v, mean)
     print()
     for m, (v, mean) in sorted(best.items()):
-        print(f"{m}: {v} (mean final {key} {mean:.1f})")
+        print(f"{m}: {v} (mean final {key} {scale * mean:.1f}{unit})")
 
 
 if __name__ == "__main__":

@@ -213,4 +213,23 @@ fn experiment_and_run_reports_are_valid_exact_and_deterministic() {
         tex.contains("\\toprule") && tex.contains("\\textbf{"),
         "{tex}"
     );
+    // The run report heads its score by the task's kind: a D4RL normalised score for
+    // locomotion, a success rate for manipulation (results with `success`).
+    let header = |cell: &Path| {
+        let rep = build::build(&build::detect(cell).unwrap(), None).unwrap();
+        rep.tables
+            .iter()
+            .find(|t| t.name == "rounds")
+            .expect("a rounds table")
+            .header
+            .clone()
+    };
+    assert_eq!(header(&cell)[2], "normalised");
+    let path = cell.join("results.json");
+    let mut res: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    let n = res["normalised"].as_array().unwrap().len();
+    res["success"] = serde_json::json!(vec![0.5; n]);
+    std::fs::write(&path, serde_json::to_vec(&res).unwrap()).unwrap();
+    assert_eq!(header(&cell)[2], "success %");
 }

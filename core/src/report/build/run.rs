@@ -310,10 +310,16 @@ pub fn run(dir: &Path) -> Result<Report, ReportError> {
             ]
         })
         .collect();
+    // `normalised` holds the paper's score: success rate in % for manipulation (Table 1).
+    let (score, score_caption) = if res.success.is_empty() {
+        ("normalised", "D4RL normalised score")
+    } else {
+        ("success %", "success rate in %")
+    };
     let mut tables = vec![Table {
         name: "rounds".into(),
-        caption: format!("{} per round: return (± std over episodes), normalised score, share of pairs whose margin contradicts the votes", res.method),
-        header: vec!["round".into(), "return".into(), "normalised".into(), "contradicting".into()],
+        caption: format!("{} per round: return (± std over episodes), {score_caption}, share of pairs whose margin contradicts the votes", res.method),
+        header: vec!["round".into(), "return".into(), score.into(), "contradicting".into()],
         rows,
         decimals: 1,
     }];
