@@ -1,29 +1,33 @@
 """Stateless Kitchen expert, prototype (issue 25): the action from the observation alone.
 
-NOT used by uapa and NOT working yet. The Rust experts are stateless (one policy serves a
-batch of workers; any state is a valid start), so the stateful `kitchen_expert.py` (same
-folder, 3 of 4 tasks on 10 of 10 seeds) has to become this before it can be ported. Run:
+NOT used by uapa: the version a Rust expert in `core/src/envs/scripted/` will be ported
+from (the Rust experts are stateless: one policy serves a batch of workers and any state
+is a valid start). Built from the stateful `kitchen_expert.py` (same folder). Run:
 
     .deps/venv-manip/bin/python scripts/prototypes/kitchen_stateless.py 0,1 [v]
+    NOISE=0.1 .deps/venv-manip/bin/python scripts/prototypes/kitchen_stateless.py 0,1
 
-What it does without memory (2026-12-21):
+(`v` prints each change of phase; NOISE adds N(0, NOISE^2) to the 7 arm actions.)
+
+Without memory (2026-12-21):
 - the task is the first unfinished one of microwave, kettle, light switch, slide cabinet;
   finished is read from the object joints, with hysteresis by engagement: the object the
   closed hand is at works to 0.1 inside the env's 0.3 threshold, the others count at 0.3,
   so a released object stays finished;
-- approach phases are corridors (3-7 cm wide) from a pre-grasp point to the handle: inside
-  one the hand moves in, outside it goes to the pre-grasp point;
-- the 90 deg roll for the kettle grasp is done in JOINT space, to the reset posture with
-  joint 7 turned by pi/2 (`Q_KHOME`), and unrolled by homing to the reset posture (in
-  Cartesian space the roll runs joints 2, 4 and 7 into their limits);
-- releasing: a finished task's handle with the hand still at it -> open in place, then back
-  off 20 cm.
-Measured: the microwave opens on seeds 0-2 (by step ~45). The kettle fails: during the
-insert the hand drifts 3-6 cm sideways (joint 2 pinned at its -1.76 limit and dropped
-from the solve; the orientation error to the rolled target stays 0.3-0.55 rad), so the
-corridor test flickers and the hand pushes the kettle along instead of closing on its
-handle (seeds 0-2: 1-2 tasks counted). Next: weight the orientation less during inserts,
-or insert in joint space too; then light and slide as in `kitchen_expert.py`.
+- approach phases are corridors from a pre-grasp point to the handle (3 cm wide for the
+  handles, 10 cm for the push lines): inside one the hand moves in at 4 cm a step with the
+  orientation weighted 0.2 (at 0.5 the hand drifts 3-6 cm sideways: joint 2 sits at its
+  -1.76 limit and is dropped from the solve), outside it goes to the pre-grasp point;
+- the 90 deg roll for the kettle grasp (fingers closing vertically, so the kettle cannot
+  swing about the handle) is done in JOINT space, to the reset posture with joint 7 turned
+  by pi/2 (`Q_KHOME`), and undone by homing to the reset posture (a Cartesian roll runs
+  joints 2, 4 and 7 into their limits);
+- "closed" is a finger gap under 0.07 (open 0.08; the kettle handle stops it at ~0.064,
+  the door handle at ~0.04); a finished task's handle with the hand still at it: open in
+  place, then back off 20 cm.
+Measured (horizon 280, seeds 0-9): noiseless, all four tasks on 10 of 10 seeds, in 193-213
+steps. Tasks completed per seed with noise on the arm actions: sigma 0.05: 4 1 4 4 4 4 4 2
+1 1; 0.1: 3 4 1 3 4 1 4 1 4 4; 0.2: 2 4 1 4 4 2 3 2 1 3; 0.5: 1 0 2 1 1 1 1 1 1 1; 1.0: all 0.
 """
 import math, os, sys
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "core", "python"))
@@ -64,11 +68,11 @@ def _r_at(q7):
 Q_KHOME = min((Q_HOME + np.array([0, 0, 0, 0, 0, 0, s * math.pi / 2]) for s in (1, -1)),
               key=lambda q: np.linalg.norm(rotvec(RK @ _r_at(q).T)) if LO[6] < q[6] < HI[6] else 9.0)
 
-def servo(o, target, Rt, grip, vmax=VMAX):
+def servo(o, target, Rt, grip, vmax=VMAX, wrot=0.5):
     p, R, jp, jr = kin(o)
     dp = target - p; n = np.linalg.norm(dp)
     if n > vmax: dp = dp * vmax / n
-    J = np.vstack([jp, jr]); err = np.concatenate([dp, 0.5 * rotvec(Rt @ R.T)])
+    J = np.vstack([jp, wrot * jr]); err = np.concatenate([dp, wrot * 0.5 * rotvec(Rt @ R.T)])
     q = o[:7]; free = (q > LO + 0.03) & (q < HI - 0.03)
     Jf = J[:, free]; Jp = Jf.T @ np.linalg.inv(Jf @ Jf.T + LAM**2 * np.eye(6))
     dq = np.zeros(7); dq[free] = Jp @ err
@@ -94,13 +98,16 @@ def kettle_handle(o):
                    [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)]])
     return o[32:35] + Rq @ np.array([-0.004, -0.002, 0.259])
 MARGIN = 0.1
+WROT_INSERT = float(os.environ.get('WROT', '0.2'))
 def act(o):
     p, R, _, _ = kin(o)
     fingers = o[7] + o[8]           # 0.08 open
-    closed = fingers < 0.06
+    # closed on something: clearly short of fully open (0.08); the kettle's handle stops
+    # the fingers at ~0.064, the door's at ~0.04
+    closed = fingers < 0.07
     hp, r, a0 = handle_pos(o); kh = kettle_handle(o)
     at_door = np.linalg.norm(p - hp) < 0.03
-    at_kettle = np.linalg.norm(p - kh) < (0.06 if (o[7] + o[8]) < 0.06 else 0.04)
+    at_kettle = np.linalg.norm(p - kh) < (0.06 if closed else 0.04)
     # finished tasks; the one the hand is engaged with works to a tighter margin, so a
     # released object stays within the env's threshold
     done = dict(
@@ -143,7 +150,7 @@ def act(o):
         if not rolled: return home(o, -1, Q_KHOME), "rolled home"
         pre = kh + np.array([0, -0.15, 0])
         line = abs(p[0] - kh[0]) < 0.03 and abs(p[2] - kh[2]) < 0.03 and pre[1] - 0.03 < p[1] < kh[1]
-        if line: return servo(o, kh + np.array([0, -0.01, 0]), RK, -1, 0.04), "insert kettle"
+        if line: return servo(o, kh + np.array([0, -0.01, 0]), RK, -1, 0.04, WROT_INSERT), "insert kettle"
         return servo(o, pre, RK, -1), "to kettle"
     if task in ("light", "slide"):
         if np.linalg.norm(rotvec(R0 @ R.T)) > 0.6: return home(o, 1), "home"
@@ -151,18 +158,20 @@ def act(o):
         else: start, end, z = np.array([-0.20, 0.60, 2.60]), np.array([0.10, 0.60, 2.60]), 2.60
         push_dir = np.sign(end[0] - start[0])
         on_line = abs(p[1] - start[1]) < 0.03 and abs(p[2] - z) < 0.03 and (p[0] - start[0]) * push_dir > -0.02
-        if on_line: return servo(o, end, R0, 1), "push " + task
+        if on_line: return servo(o, end, R0, 1, VMAX, WROT_INSERT), "push " + task
         below = np.array([start[0], 0.30 if task == "light" else 0.35, z])
-        in_front = abs(p[0] - start[0]) < 0.07 and abs(p[2] - z) < 0.05 and below[1] - 0.03 < p[1] < start[1]
-        if in_front: return servo(o, start, R0, 1, 0.04), "to " + task
+        in_front = abs(p[0] - start[0]) < 0.1 and abs(p[2] - z) < 0.05 and below[1] - 0.03 < p[1] < start[1]
+        if in_front: return servo(o, start, R0, 1, 0.04, WROT_INSERT), "to " + task
         return servo(o, below, R0, 1), "below " + task
 
 if __name__ == "__main__":
     seeds = [int(x) for x in sys.argv[1].split(",")]; verbose = len(sys.argv) > 2
+    NOISE = float(os.environ.get("NOISE", "0")); RNG = np.random.default_rng(0)
     for sd in seeds:
         o = E.reset(sd); last = None
         for k in range(280):
             a, why = act(o)
+            if NOISE > 0: a[:7] = np.clip(a[:7] + RNG.normal(0, NOISE, 7), -1, 1)
             if verbose and why != last: print("  ", k, why, np.round(kin(o)[0], 3)); last = why
             o, r, term, n = E.step(a)
             if term: break
