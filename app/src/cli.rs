@@ -448,9 +448,10 @@ Locomotion: behaviour policies default to datasets/policies/<env>.json (committe
 `uapa policies train`). The quick preset collects 5 000 transitions; the D4RL size is
 1 000 000 (200 000 for medium-replay), set with --steps.
 
-Manipulation (lift, can, square; --kind scripted): a phase-based scripted expert runs in robosuite
-workers (.deps/venv-manip, `make setup-manip`) with Gaussian noise on its translation
-actions at each --noise level (equal shares of --steps), so the demonstrations are of graded
+Manipulation (lift, can, square, kitchen; --kind scripted): a phase-based scripted expert runs
+in the task's workers (.deps/venv-manip, `make setup-manip`) with Gaussian noise on its
+translation actions (Kitchen: its arm joint velocities; the expert solves the arm's
+kinematics on the worker's MuJoCo model) at each --noise level (equal shares of --steps), so the demonstrations are of graded
 quality; they end at their first success, as robomimic's do. --episodes N runs N whole
 episodes per noise level instead (to measure an expert's success rate; printed per level).
 Written as a robomimic dataset
@@ -464,9 +465,10 @@ Examples:
   uapa datasets generate lift --kind scripted --steps 20000 --out lift-scripted.hdf5
   uapa datasets generate lift --kind scripted --noise 0,0.5 --batch 4 --out lift-two-levels.hdf5
   uapa datasets generate square --kind scripted --episodes 50 --out square-50-per-level.hdf5
+  uapa datasets generate kitchen --kind scripted --episodes 50 --out kitchen-50-per-level.hdf5
   uapa datasets generate kitchen --kind random --steps 2000 --out kitchen-random.hdf5")]
     Generate {
-        /// halfcheetah, hopper, lift, can, square (scripted or random), transport, kitchen
+        /// halfcheetah, hopper, lift, can, square, kitchen (scripted or random), transport
         /// (random).
         env: String,
         /// Dataset kind.
@@ -487,9 +489,10 @@ Examples:
         /// Environments stepped in lockstep (manipulation: worker processes; default 2).
         #[arg(long)]
         batch: Option<usize>,
-        /// Scripted kind only: noise levels on the expert's translation actions.
-        #[arg(long, value_delimiter = ',', default_values_t = uapa_core::envs::demos::NOISE_LEVELS)]
-        noise: Vec<f64>,
+        /// Scripted kind only: noise levels on the expert's translation actions (Kitchen:
+        /// its seven arm joint velocities) [default: 0 0.2 0.5 1; kitchen 0 0.1 0.2 0.5].
+        #[arg(long, value_delimiter = ',')]
+        noise: Option<Vec<f64>>,
         /// Output HDF5 file.
         #[arg(long, value_name = "FILE")]
         out: PathBuf,

@@ -107,7 +107,7 @@ pub fn datasets(cmd: DatasetsCmd) -> Result<()> {
             episodes,
             seed,
             batch.unwrap_or(2),
-            noise,
+            noise.unwrap_or_else(|| uapa_core::envs::demos::default_noise(env)),
             &out,
         );
     }
@@ -244,9 +244,23 @@ fn scripted(
         demos.store.len(),
         demos.store.episodes.len()
     );
-    for (sigma, n, ok) in &demos.levels {
+    for ((sigma, n, ok), done) in demos.levels.iter().zip(&demos.sub_tasks) {
+        // Tasks of several sub-tasks (Kitchen) also get the share of episodes that did at
+        // least k of them: the paper's p1–p4.
+        let tasks = if env == EnvKind::Kitchen { 4 } else { 1 };
+        let pk = if tasks > 1 {
+            let shares: Vec<String> = (1..=tasks)
+                .map(|k| {
+                    let m = done.iter().filter(|&&d| d >= k).count();
+                    format!("p{k} {:.0} %", 100.0 * m as f64 / (*n).max(1) as f64)
+                })
+                .collect();
+            format!("; {}", shares.join(", "))
+        } else {
+            String::new()
+        };
         outln!(
-            "  noise {sigma:<4}: {n:>4} demos, {ok:>4} successful ({:.0} %)",
+            "  noise {sigma:<4}: {n:>4} demos, {ok:>4} successful ({:.0} %){pk}",
             100.0 * *ok as f64 / (*n).max(1) as f64
         );
     }

@@ -187,8 +187,22 @@ class Kitchen:
             "env_args": self.env_args,
             "bodies": [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, i) or f"body{i}" for i in range(m.nbody)],
             "parents": [int(p) for p in m.body_parentid],
-            "privileged": {},
+            "privileged": self.privileged(),
+            # The MJCF file the simulator was built from: the scripted expert loads it for
+            # the arm's kinematics.
+            "model_file": os.path.abspath(self.env.robot_env.fullpath),
         }
+
+    def privileged(self):
+        """The task constants the scripted expert needs (gymnasium-robotics' goals)."""
+        from gymnasium_robotics.envs.franka_kitchen import kitchen_env as ke
+
+        out = {f"kitchen_goal_{t.replace(' ', '_')}": [float(x) for x in ke.OBS_ELEMENT_GOALS[t]]
+               for t in KITCHEN_TASKS}
+        out["kitchen_threshold"] = [float(ke.BONUS_THRESH)]
+        # The arm's posture after a reset (spec() resets with seed 0 first), noise-free.
+        out["kitchen_home"] = [float(x) for x in self.env.data.qpos[:9]]
+        return out
 
     def xpos(self):
         return self.env.data.xpos.ravel()

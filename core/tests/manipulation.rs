@@ -171,11 +171,13 @@ fn envs(
 #[test]
 fn the_scripted_experts_succeed_without_noise() {
     // (task, horizon, episodes): robomimic's scripted-free horizons are 400; the experts
-    // need ~60 (Lift), ~110 (Can) and ~130 (Square) steps.
+    // need ~60 (Lift), ~110 (Can) and ~130 (Square) steps; Kitchen's all four sub-tasks
+    // ~200 of its 280.
     for (kind, horizon, episodes) in [
         (EnvKind::Lift, 120, 4),
         (EnvKind::Can, 200, 2),
         (EnvKind::Square, 220, 2),
+        (EnvKind::Kitchen, 280, 2),
     ] {
         let Some((mut envs, wspec)) = envs(kind, horizon, 2) else {
             return;
@@ -193,7 +195,8 @@ fn the_scripted_experts_succeed_without_noise() {
         };
         let c = collect_in(&policy, &mut envs, &spec, &mut |_| {}).expect("collect");
         assert_eq!(c.tasks_done.len(), episodes);
-        let succeeded = c.tasks_done.iter().filter(|&&d| d == 1).count();
+        // A success is every sub-task (Kitchen: 4).
+        let succeeded = c.tasks_done.iter().filter(|&&d| d == wspec.tasks).count();
         assert!(
             succeeded + 1 >= episodes && succeeded >= 1,
             "{kind:?}: the noiseless expert succeeded {succeeded} of {episodes}: {:?}",

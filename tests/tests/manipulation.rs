@@ -172,7 +172,7 @@ fn rollouts_of_the_reference_are_labelled_and_aligned_on() {
 /// Franka Kitchen end to end: random-action data in kitchen workers → BC → evaluation that
 /// reports the paper's p1–p4 (shares of episodes with at least k of the 4 sub-tasks done).
 #[test]
-fn kitchen_random_data_train_and_evaluate_with_p1_to_p4() {
+fn kitchen_random_and_scripted_data_train_and_evaluate_with_p1_to_p4() {
     if !have_workers() {
         return;
     }
@@ -189,4 +189,27 @@ fn kitchen_random_data_train_and_evaluate_with_p1_to_p4() {
     );
     assert!(bc.contains("p1 ") && bc.contains("p4 "), "{bc}");
     assert_eq!(e["tasks"], 4);
+
+    // The scripted expert: its noiseless episode (reset seed 42) does all four sub-tasks,
+    // and the generator reports p1–p4 per noise level.
+    let ds = dir.path().join("kitchen-scripted.hdf5");
+    let o = run(&[
+        "datasets",
+        "generate",
+        "kitchen",
+        "--kind",
+        "scripted",
+        "--episodes",
+        "1",
+        "--noise",
+        "0",
+        "--out",
+        ds.to_str().unwrap(),
+    ]);
+    let out = text(&o.stdout);
+    assert!(o.status.success(), "{}{}", out, text(&o.stderr));
+    assert!(
+        out.contains("1 successful (100 %); p1 100 %, p2 100 %, p3 100 %, p4 100 %"),
+        "{out}"
+    );
 }

@@ -1,8 +1,8 @@
 //! Scripted demonstrations for the manipulation tasks, written as robomimic HDF5.
 //!
 //! Robomimic's datasets are human teleoperation; to work without downloading them, a scripted
-//! expert ([`crate::envs::scripted`]: Lift, Can, Square) runs in the task's workers with Gaussian
-//! noise on its translation actions at several levels, so the demonstrations are of graded
+//! expert ([`crate::envs::scripted`]: Lift, Can, Square, Kitchen) runs in the task's workers with Gaussian
+//! noise on its translation actions (Kitchen: its arm joints) at several levels, so the demonstrations are of graded
 //! quality (the spread of successes and failures that preference labels need). Each noise
 //! level gets an equal share of the transition budget; episode `k` of level `l` is reset
 //! with the stream `seed + 100 000·l + k`. Demonstrations end at their first success (a
@@ -25,6 +25,19 @@ use crate::io::ReadResult;
 
 /// The default noise levels: noiseless, then σ = 0.2, 0.5 and 1.0 on the translation actions.
 pub const NOISE_LEVELS: [f64; 4] = [0.0, 0.2, 0.5, 1.0];
+
+/// Franka Kitchen's default noise levels, on its seven arm joint velocities: they are more
+/// sensitive than OSC translations (at σ = 0.5 about one sub-task of four is left, at 1.0
+/// none; `datasets/README.md`).
+pub const KITCHEN_NOISE_LEVELS: [f64; 4] = [0.0, 0.1, 0.2, 0.5];
+
+/// The default noise levels of `env`'s scripted expert.
+pub fn default_noise(env: EnvKind) -> Vec<f64> {
+    match env {
+        EnvKind::Kitchen => KITCHEN_NOISE_LEVELS.to_vec(),
+        _ => NOISE_LEVELS.to_vec(),
+    }
+}
 
 /// What [`generate`] makes.
 #[derive(Debug, Clone, PartialEq)]
@@ -52,8 +65,12 @@ pub struct ScriptedSpec {
 pub struct Demos {
     /// The transitions, one episode per demonstration, keys as the worker sends them.
     pub store: TrajectoryStore,
-    /// Per noise level: (σ, episodes, successes); σ is NaN for random actions.
+    /// Per noise level: (σ, episodes, successes); σ is NaN for random actions. A success
+    /// is every sub-task done.
     pub levels: Vec<(f64, usize, usize)>,
+    /// Per noise level, the sub-tasks each episode completed (Kitchen's p1–p4 read from
+    /// these; one sub-task for the robosuite tasks).
+    pub sub_tasks: Vec<Vec<u32>>,
     /// The workers' `env_args` (robomimic's form).
     pub env_args: serde_json::Value,
 }
@@ -62,6 +79,7 @@ pub struct Demos {
 /// data for smoke tests and for tasks without a scripted expert.
 pub fn random(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<Demos, EnvError> {
     let (mut envs, wspec) = workers(spec)?;
+    let tasks = wspec.tasks.max(1);
     let (keys, env_args) = (wspec.obs_keys, wspec.env_args);
     let episodes = Episodes {
         episodes: spec.episodes.unwrap_or(spec.steps),
@@ -70,10 +88,11 @@ pub fn random(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<De
         stop_on_success: true,
     };
     let c = collect_in(&RandomPolicy, &mut envs, &episodes, progress)?;
-    let successes = c.tasks_done.iter().filter(|&&d| d >= 1).count();
+    let successes = c.tasks_done.iter().filter(|&&d| d >= tasks).count();
     Ok(finish(
         vec![c.store],
         vec![(f64::NAN, c.tasks_done.len(), successes)],
+        vec![c.tasks_done.clone()],
         keys,
         env_args,
         "random",
@@ -99,6 +118,7 @@ fn workers(spec: &ScriptedSpec) -> Result<Workers, EnvError> {
 fn finish(
     parts: Vec<TrajectoryStore>,
     levels: Vec<(f64, usize, usize)>,
+    sub_tasks: Vec<Vec<u32>>,
     keys: Vec<(String, usize)>,
     env_args: serde_json::Value,
     generator: &str,
@@ -114,6 +134,7 @@ fn finish(
     Demos {
         store,
         levels,
+        sub_tasks,
         env_args,
     }
 }
@@ -123,7 +144,7 @@ pub fn generate(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<
     // Checked before any worker starts; `scripted::expert` builds the expert itself.
     if !scripted::TASKS.contains(&spec.env) {
         return Err(EnvError::Unsupported(format!(
-            "no scripted expert for {} yet (lift, can and square have one); read robomimic's own datasets instead (`uapa inspect FILE.hdf5`)",
+            "no scripted expert for {} yet (lift, can, square and kitchen have one); read robomimic's own datasets instead (`uapa inspect FILE.hdf5`)",
             spec.env.d4rl_name()
         )));
     }
@@ -134,10 +155,13 @@ pub fn generate(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<
     }
     let (mut envs, wspec) = workers(spec)?;
     let expert = scripted::expert(spec.env, &wspec).map_err(EnvError::Unsupported)?;
+    // A success is every sub-task done (Kitchen: all four; robosuite tasks have one).
+    let tasks = wspec.tasks.max(1);
     let (keys, env_args) = (wspec.obs_keys, wspec.env_args);
     let share = spec.steps.div_ceil(spec.noise.len());
     let mut parts = Vec::new();
     let mut levels = Vec::new();
+    let mut sub_tasks = Vec::new();
     let mut done_before = 0;
     for (l, &noise) in spec.noise.iter().enumerate() {
         let episodes = Episodes {
@@ -158,11 +182,12 @@ pub fn generate(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<
         })?;
         done_before += c.store.len();
         progress(done_before);
-        let successes = c.tasks_done.iter().filter(|&&d| d >= 1).count();
+        let successes = c.tasks_done.iter().filter(|&&d| d >= tasks).count();
         levels.push((noise, c.tasks_done.len(), successes));
+        sub_tasks.push(c.tasks_done.clone());
         parts.push(c.store);
     }
-    let mut demos = finish(parts, levels, keys, env_args, "scripted");
+    let mut demos = finish(parts, levels, sub_tasks, keys, env_args, "scripted");
     demos.store.metadata.insert(
         "noise_levels".into(),
         spec.noise

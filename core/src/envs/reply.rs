@@ -39,6 +39,10 @@ pub struct WorkerSpec {
     /// (protocol 2; e.g. `can_bin`, `square_peg`): finite numbers, at most 64 names of at
     /// most 64 values.
     pub privileged: BTreeMap<String, Vec<f64>>,
+    /// The MJCF file the worker's simulator was built from, where the task has one
+    /// (Franka Kitchen; robosuite generates its models): the Kitchen expert loads it for
+    /// the arm's kinematics.
+    pub model_file: Option<std::path::PathBuf>,
 }
 
 impl WorkerSpec {
@@ -53,6 +57,7 @@ impl WorkerSpec {
             bodies: Vec::new(),
             parents: Vec::new(),
             privileged: BTreeMap::new(),
+            model_file: None,
         }
     }
 
@@ -274,6 +279,10 @@ pub fn spec(v: &Value, protocol: u32) -> Result<WorkerSpec, String> {
         bodies,
         parents,
         privileged,
+        model_file: v
+            .get("model_file")
+            .and_then(Value::as_str)
+            .map(std::path::PathBuf::from),
     })
 }
 
@@ -355,6 +364,14 @@ mod tests {
     #[test]
     fn privileged_constants_are_read_and_checked() {
         assert!(spec(&make_reply(), 1).unwrap().privileged.is_empty());
+        // `model_file` is optional: absent, none; a string, that path.
+        assert_eq!(spec(&make_reply(), 1).unwrap().model_file, None);
+        let mut v = make_reply();
+        v["model_file"] = serde_json::json!("/x/kitchen_env_model.xml");
+        assert_eq!(
+            spec(&v, 1).unwrap().model_file,
+            Some(std::path::PathBuf::from("/x/kitchen_env_model.xml"))
+        );
         let with = |p: &str| {
             let mut v = make_reply();
             v["privileged"] = serde_json::from_str(p).unwrap();

@@ -78,7 +78,18 @@ impl CanExpert {
 }
 
 impl Expert for CanExpert {
-    fn action(&self, obs: &[f64]) -> [f64; 7] {
+    fn action(&self, obs: &[f64]) -> Vec<f64> {
+        self.act(obs).to_vec()
+    }
+
+    fn task(&self) -> &'static str {
+        "can"
+    }
+}
+
+impl CanExpert {
+    /// The noiseless OSC_POSE action for `obs`.
+    pub fn act(&self, obs: &[f64]) -> [f64; 7] {
         let can = &obs[0..3];
         let eef = &obs[14..17];
         let gap = obs[21] - obs[22];
@@ -115,10 +126,6 @@ impl Expert for CanExpert {
             a = toward([d[0], d[1], d[2] + above], -1.0);
         }
         a
-    }
-
-    fn task(&self) -> &'static str {
-        "can"
     }
 }
 

@@ -60,8 +60,8 @@ impl LiftExpert {
 }
 
 impl Expert for LiftExpert {
-    fn action(&self, obs: &[f64]) -> [f64; 7] {
-        LiftExpert::action(obs)
+    fn action(&self, obs: &[f64]) -> Vec<f64> {
+        LiftExpert::action(obs).to_vec()
     }
 
     fn task(&self) -> &'static str {

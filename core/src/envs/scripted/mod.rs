@@ -14,11 +14,13 @@
 //! | [`LiftExpert`] | Lift | [`lift`] |
 //! | [`CanExpert`] | PickPlaceCan | [`can`] |
 //! | [`SquareExpert`] | NutAssemblySquare | [`square`] |
+//! | [`KitchenExpert`] | FrankaKitchen-v1 (joint velocities, its own kinematics) | [`kitchen`] |
 //!
 //! Success rates per noise level are in `datasets/README.md`. May import `envs::rollout`,
 //! `envs::reply` and `envs::EnvKind` only.
 
 pub mod can;
+pub mod kitchen;
 pub mod lift;
 pub mod square;
 
@@ -26,6 +28,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 pub use can::CanExpert;
+pub use kitchen::KitchenExpert;
 pub use lift::LiftExpert;
 pub use square::SquareExpert;
 
@@ -69,12 +72,13 @@ pub fn wrap(a: f64, period: f64) -> f64 {
     (a + period / 2.0).rem_euclid(period) - period / 2.0
 }
 
-/// Writes `a` into `out` with N(0, noise²) added to the three translation actions.
-fn noisy(a: &[f64; 7], noise: f64, rng: &mut ChaCha8Rng, out: &mut [f64]) {
+/// Writes `a` into `out` with N(0, noise²) added to its first `dims` values (clamped to the
+/// action range).
+fn noisy(a: &[f64], dims: usize, noise: f64, rng: &mut ChaCha8Rng, out: &mut [f64]) {
     out.copy_from_slice(a);
     if noise > 0.0 {
         let n = Normal::new(0.0, noise).expect("finite noise");
-        for x in out.iter_mut().take(3) {
+        for x in out.iter_mut().take(dims) {
             *x = (*x + n.sample(rng)).clamp(-1.0, 1.0);
         }
     }
@@ -82,8 +86,14 @@ fn noisy(a: &[f64; 7], noise: f64, rng: &mut ChaCha8Rng, out: &mut [f64]) {
 
 /// A noiseless expert: the action for an observation.
 pub trait Expert: Send + Sync {
-    /// The noiseless action (7 OSC_POSE values) for `obs`.
-    fn action(&self, obs: &[f64]) -> [f64; 7];
+    /// The noiseless action for `obs`, as wide as the task's actions: 7 OSC_POSE values
+    /// for the robosuite tasks, 9 joint velocities for Franka Kitchen.
+    fn action(&self, obs: &[f64]) -> Vec<f64>;
+    /// How many leading action values the graded noise perturbs: OSC_POSE's three
+    /// translations unless the expert says otherwise.
+    fn noisy_dims(&self) -> usize {
+        3
+    }
     /// The task's short name (`lift`, `can`, …).
     fn task(&self) -> &'static str;
 }
@@ -98,7 +108,8 @@ pub struct Noisy<'a> {
 
 impl Policy for Noisy<'_> {
     fn act(&self, obs: &[f64], rng: &mut ChaCha8Rng, out: &mut [f64]) {
-        noisy(&self.expert.action(obs), self.noise, rng, out);
+        let a = self.expert.action(obs);
+        noisy(&a, self.expert.noisy_dims(), self.noise, rng, out);
     }
 
     fn name(&self) -> String {
@@ -107,7 +118,12 @@ impl Policy for Noisy<'_> {
 }
 
 /// The tasks that have a scripted expert ([`expert`] builds one for each).
-pub const TASKS: [EnvKind; 3] = [EnvKind::Lift, EnvKind::Can, EnvKind::Square];
+pub const TASKS: [EnvKind; 4] = [
+    EnvKind::Lift,
+    EnvKind::Can,
+    EnvKind::Square,
+    EnvKind::Kitchen,
+];
 
 /// The scripted expert of `env`, built from its worker's spec (observation width, scene
 /// constants), or why there is none.
@@ -116,9 +132,10 @@ pub fn expert(env: EnvKind, spec: &WorkerSpec) -> Result<Box<dyn Expert>, String
         EnvKind::Lift => (19, Box::new(LiftExpert)),
         EnvKind::Can => (23, Box::new(CanExpert::new(spec)?)),
         EnvKind::Square => (23, Box::new(SquareExpert::new(spec)?)),
+        EnvKind::Kitchen => (59, Box::new(KitchenExpert::new(spec)?)),
         other => {
             return Err(format!(
-                "no scripted expert for {} yet (lift, can and square have one)",
+                "no scripted expert for {} yet (lift, can, square and kitchen have one)",
                 other.d4rl_name()
             ))
         }

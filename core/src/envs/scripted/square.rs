@@ -86,7 +86,18 @@ pub fn handle_target(psi: f64) -> f64 {
 }
 
 impl Expert for SquareExpert {
-    fn action(&self, obs: &[f64]) -> [f64; 7] {
+    fn action(&self, obs: &[f64]) -> Vec<f64> {
+        self.act(obs).to_vec()
+    }
+
+    fn task(&self) -> &'static str {
+        "square"
+    }
+}
+
+impl SquareExpert {
+    /// The noiseless OSC_POSE action for `obs`.
+    pub fn act(&self, obs: &[f64]) -> [f64; 7] {
         let c = &obs[0..3];
         let psi = yaw(&obs[3..7]);
         let eef = &obs[14..17];
@@ -137,10 +148,6 @@ impl Expert for SquareExpert {
             a[5] = turn(err);
         }
         a
-    }
-
-    fn task(&self) -> &'static str {
-        "square"
     }
 }
 

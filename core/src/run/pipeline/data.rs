@@ -105,7 +105,7 @@ fn scripted_dataset(
         noise: g
             .noise
             .clone()
-            .unwrap_or_else(|| crate::envs::demos::NOISE_LEVELS.to_vec()),
+            .unwrap_or_else(|| crate::envs::demos::default_noise(env)),
         seed: g.seed,
         workers: std::thread::available_parallelism().map_or(2, |n| n.get()),
         horizon: None,

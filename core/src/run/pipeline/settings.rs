@@ -53,8 +53,9 @@ pub struct GenerateSettings {
     pub steps: usize,
     /// Seed.
     pub seed: u64,
-    /// `scripted` only: the noise levels on the expert's translation actions (default
-    /// [`crate::envs::demos::NOISE_LEVELS`]; Square wants smaller ones, datasets/README.md).
+    /// `scripted` only: the noise levels on the expert's translation actions, Kitchen's arm
+    /// joints (default [`crate::envs::demos::default_noise`]; Square wants smaller ones,
+    /// datasets/README.md).
     /// Left out of configs and of the cached file's name when unset.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub noise: Option<Vec<f64>>,
