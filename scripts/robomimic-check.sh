@@ -20,7 +20,7 @@ fi
 mkdir -p "$out"
 uapa="$root/target/debug/uapa"
 files=()
-for t in lift can square; do
+for t in lift can square kitchen; do
   "$uapa" datasets generate "$t" --kind scripted --episodes 3 --noise 0,0.5 --out "$out/$t-scripted.hdf5"
   files+=("$out/$t-scripted.hdf5")
 done
