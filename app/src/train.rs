@@ -212,7 +212,7 @@ fn eval_run(
 fn kitchen_levels(e: &uapa_core::policy::eval::Evaluation) -> String {
     match e.tasks {
         Some(n) if n > 1 => (1..=n)
-            .map(|k| format!("; p{k} {:.2}", e.at_least(k).unwrap_or(0.0)))
+            .map(|k| format!("; p{k} {:.0} %", 100.0 * e.at_least(k).unwrap_or(0.0)))
             .collect(),
         _ => String::new(),
     }

@@ -16,10 +16,12 @@
 //! | [`SquareExpert`] | NutAssemblySquare | [`square`] |
 //! | [`KitchenExpert`] | FrankaKitchen-v1 (joint velocities, its own kinematics) | [`kitchen`] |
 //!
+//! [`geometry`] holds the small linear algebra of the Kitchen expert's own kinematics.
 //! Success rates per noise level are in `datasets/README.md`. May import `envs::rollout`,
 //! `envs::reply` and `envs::EnvKind` only.
 
 pub mod can;
+pub mod geometry;
 pub mod kitchen;
 pub mod lift;
 pub mod square;
