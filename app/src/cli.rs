@@ -448,15 +448,15 @@ Locomotion: behaviour policies default to datasets/policies/<env>.json (committe
 `uapa policies train`). The quick preset collects 5 000 transitions; the D4RL size is
 1 000 000 (200 000 for medium-replay), set with --steps.
 
-Manipulation (lift, can, square, kitchen; --kind scripted): a phase-based scripted expert runs
-in the task's workers (.deps/venv-manip, `make setup-manip`) with Gaussian noise on its
-translation actions (Kitchen: its arm joint velocities; the expert solves the arm's
-kinematics on the worker's MuJoCo model) at each --noise level (equal shares of --steps), so the demonstrations are of graded
-quality; they end at their first success, as robomimic's do. --episodes N runs N whole
-episodes per noise level instead (to measure an expert's success rate; printed per level).
-Written as a robomimic dataset
-(obs/, next_obs/, states, train/valid masks, env_args). robosuite steps at ~150 steps/s per
-worker here: 20 000 transitions take ~1 min with 2 workers. --kind random: uniform random
+Manipulation (lift, can, square, kitchen; --kind scripted): a scripted expert runs in the
+task's workers (.deps/venv-manip, `make setup-manip`) with Gaussian noise on its translation
+actions (Kitchen: its arm joint velocities; its expert solves the arm's kinematics on the
+worker's MuJoCo model) at each --noise level (equal shares of --steps), so the
+demonstrations are of graded quality; they end at their first success, as robomimic's do.
+--episodes N runs N whole episodes per noise level instead (to measure an expert's success
+rate; printed per level, Kitchen's with p1-p4). Written as a robomimic dataset (obs/,
+next_obs/, states, train/valid masks, env_args). robosuite steps at ~150 steps/s per worker
+here: 20 000 transitions take ~1 min with 2 workers. --kind random: uniform random
 actions in any manipulation task (lift, can, square, transport, kitchen), same layout.
 
 Examples:
