@@ -247,9 +247,8 @@ fn scripted(
     for ((sigma, n, ok), done) in demos.levels.iter().zip(&demos.sub_tasks) {
         // Tasks of several sub-tasks (Kitchen) also get the share of episodes that did at
         // least k of them: the paper's p1–p4.
-        let tasks = if env == EnvKind::Kitchen { 4 } else { 1 };
-        let pk = if tasks > 1 {
-            let shares: Vec<String> = (1..=tasks)
+        let pk = if demos.tasks > 1 {
+            let shares: Vec<String> = (1..=demos.tasks)
                 .map(|k| {
                     let m = done.iter().filter(|&&d| d >= k).count();
                     format!("p{k} {:.0} %", 100.0 * m as f64 / (*n).max(1) as f64)

@@ -109,16 +109,18 @@ class Transport:
             if obj[2]<clear-0.01: return [0.2*p(d[0]),0.2*p(d[1]),p(clear+0.03-obj[2]),0,0,0,grip]
             return [p(d[0]),p(d[1]),p(max(goal[2],clear+0.03)-obj[2]),0,0,0,grip]
         return [p(d[0]),p(d[1]),p(d[2]),0,0,0,grip]
+    def lid(s,L,Lq,e0,q0,g0):
+        # robot0 lifts the lid off across its handle and drops it off the table in +x
+        lid_held = g0<0.03 and np.linalg.norm(L-e0)<0.05 and L[2]>0.985
+        if lid_held:
+            d=LID_DROP-L[:2]
+            if L[0]>LID_DROP[0]-0.07: return [0,0,0,0,0,0,-1.0]
+            if L[2]<1.0: return [0,0,1.0,0,0,0,1.0]
+            return [p(d[0]),p(d[1]),p(1.08-L[2]),0,0,0,1.0]
+        return s.grasp(e0,q0,g0,L,yaw(Lq)+math.pi/2,math.pi,closed_thr=0.03)
     def arm0(s,o,P,G0,hyaw,L,Lq,e0,q0,g0,lid_home,held0,held1,p_in):
         low=s.low
-        if lid_home:
-            lid_held = g0<0.03 and np.linalg.norm(L-e0)<0.05 and L[2]>0.985
-            if lid_held:
-                d=LID_DROP-L[:2]
-                if L[0]>LID_DROP[0]-0.07: return [0,0,0,0,0,0,-1.0]
-                if L[2]<1.0: return [0,0,1.0,0,0,0,1.0]
-                return [p(d[0]),p(d[1]),p(1.08-L[2]),0,0,0,1.0]
-            return s.grasp(e0,q0,g0,L,yaw(Lq)+math.pi/2,math.pi,closed_thr=0.03)
+        if lid_home: return s.lid(L,Lq,e0,q0,g0)
         if held1 or p_in:
             # let go and retreat
             # open in place, then straight up: the head is on this side of the grasp, and

@@ -48,7 +48,7 @@ import math, os, sys, time
 import numpy as np
 _here = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, _here); sys.path.insert(0, os.path.join(_here, '..', '..', 'core', 'python'))
-from transport_expert import p, turn, yaw, wrap, rot_z_axis, toward, seg, uz_of, HOVER, WALL_CLEAR, CLOSED, LID_DROP
+from transport_expert import p, turn, yaw, wrap, rot_z_axis, toward, seg, uz_of, HOVER, WALL_CLEAR, CLOSED
 import transport_expert as T0
 
 def qmat(q):
@@ -128,14 +128,7 @@ class Transport(T0.Transport):
         a1=s.arm1b(o,P,G1,hyaw,tyaw,T,Tq,TB,XB,e1,q1,g1,t_in,held0,held1,p_in)
         return np.array(a0+a1)
     def arm0b(s,P,G0,hyaw,tyaw,L,Lq,e0,q0,g0,lid_home,held0,held1,p_in):
-        if lid_home:
-            lid_held = g0<0.03 and np.linalg.norm(L-e0)<0.05 and L[2]>0.985
-            if lid_held:
-                d=LID_DROP-L[:2]
-                if L[0]>LID_DROP[0]-0.07: return [0,0,0,0,0,0,-1.0]
-                if L[2]<1.0: return [0,0,1.0,0,0,0,1.0]
-                return [p(d[0]),p(d[1]),p(1.08-L[2]),0,0,0,1.0]
-            return s.grasp(e0,q0,g0,L,yaw(Lq)+math.pi/2,math.pi,closed_thr=0.03)
+        if lid_home: return s.lid(L,Lq,e0,q0,g0)
         if getattr(s,'released',False) or p_in or getattr(s,'phase1',None)=='held':
             s.released=True
             if g0<0.06: return [0,0,0,0,0,0,-1.0]

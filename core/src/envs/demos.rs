@@ -71,6 +71,8 @@ pub struct Demos {
     /// Per noise level, the sub-tasks each episode completed (Kitchen's p1–p4 read from
     /// these; one sub-task for the robosuite tasks).
     pub sub_tasks: Vec<Vec<u32>>,
+    /// Sub-tasks of a success, as the worker reports them (Kitchen 4, robosuite 1).
+    pub tasks: u32,
     /// The workers' `env_args` (robomimic's form).
     pub env_args: serde_json::Value,
 }
@@ -88,11 +90,11 @@ pub fn random(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<De
         stop_on_success: true,
     };
     let c = collect_in(&RandomPolicy, &mut envs, &episodes, progress)?;
-    let successes = c.tasks_done.iter().filter(|&&d| d >= tasks).count();
     Ok(finish(
         vec![c.store],
-        vec![(f64::NAN, c.tasks_done.len(), successes)],
-        vec![c.tasks_done.clone()],
+        vec![f64::NAN],
+        vec![c.tasks_done],
+        tasks,
         keys,
         env_args,
         "random",
@@ -115,10 +117,13 @@ fn workers(spec: &ScriptedSpec) -> Result<Workers, EnvError> {
     Ok((envs, wspec))
 }
 
+/// Joins the levels' episodes; a level's successes are its episodes with every sub-task
+/// done.
 fn finish(
     parts: Vec<TrajectoryStore>,
-    levels: Vec<(f64, usize, usize)>,
+    sigmas: Vec<f64>,
     sub_tasks: Vec<Vec<u32>>,
+    tasks: u32,
     keys: Vec<(String, usize)>,
     env_args: serde_json::Value,
     generator: &str,
@@ -131,10 +136,16 @@ fn finish(
     store
         .metadata
         .insert("generator".into(), format!("uapa {generator}"));
+    let levels = sigmas
+        .iter()
+        .zip(&sub_tasks)
+        .map(|(&s, done)| (s, done.len(), done.iter().filter(|&&d| d >= tasks).count()))
+        .collect();
     Demos {
         store,
         levels,
         sub_tasks,
+        tasks,
         env_args,
     }
 }
@@ -160,7 +171,6 @@ pub fn generate(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<
     let (keys, env_args) = (wspec.obs_keys, wspec.env_args);
     let share = spec.steps.div_ceil(spec.noise.len());
     let mut parts = Vec::new();
-    let mut levels = Vec::new();
     let mut sub_tasks = Vec::new();
     let mut done_before = 0;
     for (l, &noise) in spec.noise.iter().enumerate() {
@@ -182,12 +192,18 @@ pub fn generate(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<
         })?;
         done_before += c.store.len();
         progress(done_before);
-        let successes = c.tasks_done.iter().filter(|&&d| d >= tasks).count();
-        levels.push((noise, c.tasks_done.len(), successes));
-        sub_tasks.push(c.tasks_done.clone());
+        sub_tasks.push(c.tasks_done);
         parts.push(c.store);
     }
-    let mut demos = finish(parts, levels, sub_tasks, keys, env_args, "scripted");
+    let mut demos = finish(
+        parts,
+        spec.noise.clone(),
+        sub_tasks,
+        tasks,
+        keys,
+        env_args,
+        "scripted",
+    );
     demos.store.metadata.insert(
         "noise_levels".into(),
         spec.noise

@@ -74,6 +74,15 @@ const ACTION_STEP: f64 = 0.16;
 const LIGHT_LINE: ([f64; 3], [f64; 3], f64) = ([0.068, -0.006, 0.0], [-0.112, 0.014, 0.0], -0.316);
 const SLIDE_LINE: ([f64; 3], [f64; 3], f64) = ([-0.092, -0.007, 0.0], [0.208, -0.007, 0.0], -0.257);
 
+/// The end effector's pose and Jacobian for one observation.
+struct Kin {
+    /// The arm's joint positions it was computed from.
+    q: [f64; 7],
+    p: [f64; 3],
+    r: M3,
+    j: [[f64; 7]; 6],
+}
+
 /// The env's goals, from the worker (gymnasium-robotics' `OBS_ELEMENT_GOALS`).
 #[derive(Debug, Clone, Copy)]
 struct Goals {
@@ -97,6 +106,9 @@ pub struct KitchenExpert {
     goals: Goals,
     hinge: [f64; 2],
     door_handle: [f64; 3],
+    /// The door handle's distance from the hinge axis and its angle about it at reset.
+    door_radius: f64,
+    door_angle0: f64,
     kettle_handle: [f64; 3],
     light_site: [f64; 3],
     slide_site: [f64; 3],
@@ -201,6 +213,8 @@ impl KitchenExpert {
             goals,
             hinge,
             door_handle,
+            door_radius: (door_handle[0] - hinge[0]).hypot(door_handle[1] - hinge[1]),
+            door_angle0: (door_handle[1] - hinge[1]).atan2(door_handle[0] - hinge[0]),
             kettle_handle,
             light_site,
             slide_site,
@@ -208,8 +222,9 @@ impl KitchenExpert {
     }
 
     /// End-effector position, orientation and the first 7 columns of its Jacobian
-    /// (position rows, then rotation rows) for the observation's joint positions.
-    fn kinematics(&self, obs: &[f64]) -> ([f64; 3], M3, [[f64; 7]; 6]) {
+    /// (position rows, then rotation rows) for the observation's joint positions: computed
+    /// once a step, read by the decision and by [`KitchenExpert::servo`].
+    fn kinematics(&self, obs: &[f64]) -> Kin {
         let mut d = self.data.lock().expect("kitchen kinematics lock");
         d.qpos_mut()[..9].copy_from_slice(&obs[..9]);
         d.qpos_mut()[9..30].copy_from_slice(&obs[18..39]);
@@ -226,21 +241,23 @@ impl KitchenExpert {
                 j[row + 3][c] = jr[row * nv + c];
             }
         }
-        (p, r, j)
+        let mut q = [0.0; 7];
+        q.copy_from_slice(&obs[..7]);
+        Kin { q, p, r, j }
     }
 
     /// The joint velocities that move the hand towards `target` (at most `vmax` a step)
     /// with orientation `rt` (weighted `wrot`), fingers at `grip` (1 closed, −1 open).
     fn servo(
         &self,
-        obs: &[f64],
+        k: &Kin,
         target: [f64; 3],
         rt: &M3,
         grip: f64,
         vmax: f64,
         wrot: f64,
     ) -> Vec<f64> {
-        let (p, r, j) = self.kinematics(obs);
+        let (p, r, j) = (k.p, k.r, &k.j);
         let mut dp = sub(target, p);
         let n = norm(dp);
         if n > vmax {
@@ -255,7 +272,7 @@ impl KitchenExpert {
             wrot * 0.5 * w[1],
             wrot * 0.5 * w[2],
         ];
-        let q = &obs[..7];
+        let q = &k.q;
         let free: Vec<usize> = (0..7)
             .filter(|&i| q[i] > self.lo[i] + 0.03 && q[i] < self.hi[i] - 0.03)
             .collect();
@@ -328,22 +345,11 @@ impl KitchenExpert {
         out
     }
 
-    /// The door handle's position at the door's current angle, the handle's radius about
-    /// the hinge and its angle at the reset state.
-    fn door(&self, obs: &[f64]) -> ([f64; 3], f64, f64) {
-        let (h, c) = (self.door_handle, self.hinge);
-        let r = (h[0] - c[0]).hypot(h[1] - c[1]);
-        let a0 = (h[1] - c[1]).atan2(h[0] - c[0]);
-        (self.on_arc(obs[MICROWAVE], r, a0), r, a0)
-    }
-
-    fn on_arc(&self, angle: f64, r: f64, a0: f64) -> [f64; 3] {
-        let c = self.hinge;
-        [
-            c[0] + r * (a0 + angle).cos(),
-            c[1] + r * (a0 + angle).sin(),
-            self.door_handle[2],
-        ]
+    /// The door handle's position with the door at `angle` (the hinge joint's value; 0 is
+    /// the reset state): on its circle about the hinge.
+    fn on_arc(&self, angle: f64) -> [f64; 3] {
+        let (c, r, a) = (self.hinge, self.door_radius, self.door_angle0 + angle);
+        [c[0] + r * a.cos(), c[1] + r * a.sin(), self.door_handle[2]]
     }
 
     /// The kettle handle's centre, from the kettle's pose in the observation.
@@ -366,11 +372,12 @@ impl KitchenExpert {
 
 impl Expert for KitchenExpert {
     fn action(&self, o: &[f64]) -> Vec<f64> {
-        let (p, r, _) = self.kinematics(o);
+        let k = self.kinematics(o);
+        let (p, r) = (k.p, k.r);
         let g = self.goals;
         let fingers = o[7] + o[8];
         let closed = fingers < CLOSED;
-        let (hp, radius, a0) = self.door(o);
+        let hp = self.on_arc(o[MICROWAVE]);
         let kh = self.kettle_handle(o);
         let at_door = norm(sub(p, hp)) < 0.03;
         let at_kettle = norm(sub(p, kh)) < if closed { 0.06 } else { 0.04 };
@@ -385,33 +392,33 @@ impl Expert for KitchenExpert {
         let rolled = norm(rotvec(&mm(&self.rk, &transpose(&r)))) < 0.6;
         // Let go of a finished task's handle and back away first.
         if done[0] && at_door && closed {
-            return self.servo(o, p, &self.r0, -1.0, VMAX, WROT);
+            return self.servo(&k, p, &self.r0, -1.0, VMAX, WROT);
         }
         if done[1] && at_kettle && closed {
-            return self.servo(o, p, &self.rk, -1.0, VMAX, WROT);
+            return self.servo(&k, p, &self.rk, -1.0, VMAX, WROT);
         }
         if done[1] && rolled && (p[0] - kh[0]).hypot(p[1] - kh[1]) < 0.2 && p[1] > g.kettle[1] - 0.3
         {
-            return self.servo(o, [p[0], p[1] - 0.2, p[2]], &self.rk, -1.0, VMAX, WROT);
+            return self.servo(&k, [p[0], p[1] - 0.2, p[2]], &self.rk, -1.0, VMAX, WROT);
         }
         let Some(task) = done.iter().position(|d| !d) else {
-            return self.servo(o, p, &self.r0, -1.0, VMAX, WROT);
+            return self.servo(&k, p, &self.r0, -1.0, VMAX, WROT);
         };
         match task {
             0 => {
                 let pre = add(hp, [0.0, -0.15, 0.0]);
                 if at_door {
                     if fingers > 0.045 && o[MICROWAVE] > -0.05 {
-                        return self.servo(o, hp, &self.r0, 1.0, VMAX, WROT);
+                        return self.servo(&k, hp, &self.r0, 1.0, VMAX, WROT);
                     }
                     // Pull along the door's arc, a quarter radian ahead of it.
-                    let t = self.on_arc(o[MICROWAVE] - 0.25, radius, a0);
-                    return self.servo(o, t, &self.r0, 1.0, VMAX, WROT);
+                    let t = self.on_arc(o[MICROWAVE] - 0.25);
+                    return self.servo(&k, t, &self.r0, 1.0, VMAX, WROT);
                 }
                 if in_corridor(p, pre, hp, 0.03) {
-                    return self.servo(o, hp, &self.r0, -1.0, VSLOW, WROT);
+                    return self.servo(&k, hp, &self.r0, -1.0, VSLOW, WROT);
                 }
-                self.servo(o, pre, &self.r0, -1.0, VMAX, WROT)
+                self.servo(&k, pre, &self.r0, -1.0, VMAX, WROT)
             }
             1 => {
                 let hz = g.kettle[2] + self.kettle_handle[2];
@@ -420,7 +427,7 @@ impl Expert for KitchenExpert {
                     let goal = [g.kettle[0] + self.kettle_handle[0], g.kettle[1], hz];
                     if (goal[0] - p[0]).hypot(goal[1] - p[1]) > 0.02 {
                         return self.servo(
-                            o,
+                            &k,
                             [goal[0], goal[1], hz + 0.03],
                             &self.rk,
                             1.0,
@@ -428,10 +435,10 @@ impl Expert for KitchenExpert {
                             WROT,
                         );
                     }
-                    return self.servo(o, goal, &self.rk, 1.0, VCARRY, WROT);
+                    return self.servo(&k, goal, &self.rk, 1.0, VCARRY, WROT);
                 }
                 if at_kettle {
-                    return self.servo(o, kh, &self.rk, 1.0, VMAX, WROT);
+                    return self.servo(&k, kh, &self.rk, 1.0, VMAX, WROT);
                 }
                 if !rolled {
                     return self.posture(o, &self.rolled_home, -1.0);
@@ -439,7 +446,7 @@ impl Expert for KitchenExpert {
                 let pre = add(kh, [0.0, -0.15, 0.0]);
                 if in_corridor(p, pre, kh, 0.03) {
                     return self.servo(
-                        o,
+                        &k,
                         add(kh, [0.0, -0.01, 0.0]),
                         &self.rk,
                         -1.0,
@@ -447,7 +454,7 @@ impl Expert for KitchenExpert {
                         WROT_SLOW,
                     );
                 }
-                self.servo(o, pre, &self.rk, -1.0, VMAX, WROT)
+                self.servo(&k, pre, &self.rk, -1.0, VMAX, WROT)
             }
             _ => {
                 if norm(rotvec(&mm(&self.r0, &transpose(&r)))) > 0.6 {
@@ -465,16 +472,16 @@ impl Expert for KitchenExpert {
                     && (p[2] - start[2]).abs() < 0.03
                     && (p[0] - start[0]) * dir > -0.02;
                 if on_line {
-                    return self.servo(o, end, &self.r0, 1.0, VMAX, WROT_SLOW);
+                    return self.servo(&k, end, &self.r0, 1.0, VMAX, WROT_SLOW);
                 }
                 let in_front = (p[0] - start[0]).abs() < 0.1
                     && (p[2] - start[2]).abs() < 0.05
                     && below[1] - 0.03 < p[1]
                     && p[1] < start[1];
                 if in_front {
-                    return self.servo(o, start, &self.r0, 1.0, VSLOW, WROT_SLOW);
+                    return self.servo(&k, start, &self.r0, 1.0, VSLOW, WROT_SLOW);
                 }
-                self.servo(o, below, &self.r0, 1.0, VMAX, WROT)
+                self.servo(&k, below, &self.r0, 1.0, VMAX, WROT)
             }
         }
     }
