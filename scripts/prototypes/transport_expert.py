@@ -90,10 +90,11 @@ class Transport:
         a0=s.arm0(o,P,G0,hyaw,L,Lq,e0,q0,g0,lid_home,held0,held1,p_in)
         a1=s.arm1(o,P,G1,hyaw,T,Tq,TB,XB,e1,q1,g1,t_in,held0,held1,p_in)
         return np.array(a0+a1)
-    def grasp(s,e,q,g,target,tyaw,per,closed_thr=CLOSED,at=0.01,lift=0.0,travel=1.0):
+    def grasp(s,e,q,g,target,tyaw,per,closed_thr=CLOSED,at=0.01,lift=0.0,travel=1.0,zat=0.015):
+        # zat: how close in height before closing (the hammer wants 6 mm: handover prototype)
         target=target+np.array([0,0,lift])
         d=target-e; hz=np.hypot(d[0],d[1]); err=wrap(tyaw-yaw(q),per)
-        if hz<at and abs(d[2])<0.015:
+        if hz<at and abs(d[2])<zat:
             a=[0,0,0,0,0,0,1.0]; 
             if g<closed_thr: a[2]=1.0
         elif hz<0.008 and abs(err)<0.05: a=toward(d,-1.0)

@@ -90,18 +90,6 @@ HANDOVER=np.array([float(v) for v in os.environ.get("HO","0,-0.02,1.05").split("
 TAIL=float(os.environ.get("TAIL","0.05"))
 
 class Transport(T0.Transport):
-    def grasp(s,e,q,g,target,tyaw,per,closed_thr=CLOSED,at=0.01,lift=0.0,travel=1.0,zat=0.015):
-        target=target+np.array([0,0,lift])
-        d=target-e; hz=np.hypot(d[0],d[1]); err=wrap(tyaw-yaw(q),per)
-        if hz<at and abs(d[2])<zat:
-            a=[0,0,0,0,0,0,1.0]
-            if g<closed_thr: a[2]=1.0
-        elif hz<0.008 and abs(err)<0.05: a=toward(d,-1.0)
-        elif hz<0.02:
-            a=toward([d[0],d[1],d[2]+HOVER],-1.0)
-        else:
-            a=toward([d[0],d[1],max(target[2]+HOVER,travel)-e[2]],-1.0)
-        a[5]=turn(err); return a
     def act(s,o):
         P=o[0:3]; Pq=o[3:7]; T=o[7:10]; Tq=o[10:14]; L=o[14:17]; Lq=o[17:21]
         TB=o[21:24]; XB=o[24:27]; p_in=o[39]>0.5; t_in=o[40]>0.5
