@@ -459,6 +459,12 @@ next_obs/, states, train/valid masks, env_args). robosuite steps at ~150 steps/s
 here: 20 000 transitions take ~1 min with 2 workers. --kind random: uniform random
 actions in any manipulation task (lift, can, square, transport, kitchen), same layout.
 
+--record expert (DART, Laskey et al. 2017) executes the noisy action but records the
+expert's own, noiseless action for the state reached: the data then show recoveries from
+perturbed states. A BC reference of Franka Kitchen needs them (from executed-action data
+it leaves the demonstrated states after a few wrong steps and does not come back;
+datasets/README.md). The demonstrations' outcomes still reflect the noise.
+
 Examples:
   uapa datasets generate hopper --kind medium-replay --seed 42 --out hopper-medium-replay-uapa.hdf5
   uapa datasets generate halfcheetah --kind random --steps 1000000 --out halfcheetah-random-uapa.hdf5
@@ -466,6 +472,7 @@ Examples:
   uapa datasets generate lift --kind scripted --noise 0,0.5 --batch 4 --out lift-two-levels.hdf5
   uapa datasets generate square --kind scripted --episodes 50 --out square-50-per-level.hdf5
   uapa datasets generate kitchen --kind scripted --episodes 50 --out kitchen-50-per-level.hdf5
+  uapa datasets generate kitchen --kind scripted --steps 20000 --record expert --out kitchen-dart.hdf5
   uapa datasets generate kitchen --kind random --steps 2000 --out kitchen-random.hdf5")]
     Generate {
         /// halfcheetah, hopper, lift, can, square, kitchen (scripted or random), transport
@@ -493,6 +500,10 @@ Examples:
         /// its seven arm joint velocities) [default: 0 0.2 0.5 1; kitchen 0 0.1 0.2 0.5].
         #[arg(long, value_delimiter = ',')]
         noise: Option<Vec<f64>>,
+        /// Scripted kind only: the action recorded per step, `executed` (noise included:
+        /// graded demonstrations) or `expert` (the noiseless action: DART).
+        #[arg(long, default_value = "executed", value_name = "WHICH")]
+        record: String,
         /// Output HDF5 file.
         #[arg(long, value_name = "FILE")]
         out: PathBuf,

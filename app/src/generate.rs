@@ -7,6 +7,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use uapa_core::envs::ars::ArsConfig;
 use uapa_core::envs::datasets::{self, Budget, DatasetKind, GenerateSpec, PolicySet};
 use uapa_core::envs::rollout::mean_std;
+use uapa_core::envs::scripted::Recorded;
 use uapa_core::envs::EnvKind;
 use uapa_core::io::inspect::{self, Loaded};
 use uapa_core::labels::annotators::{self, LabelSpec, Noise};
@@ -96,9 +97,16 @@ pub fn datasets(cmd: DatasetsCmd) -> Result<()> {
         seed,
         batch,
         noise,
+        record,
         out,
     } = cmd;
     let env = env_kind(&env)?;
+    let recorded = Recorded::parse(&record).ok_or_else(|| {
+        anyhow!(
+            "--record {record:?}: use {} (the executed, noisy action or the expert's own)",
+            Recorded::NAMES
+        )
+    })?;
     if env.is_manipulation() || kind == "scripted" {
         return scripted(
             env,
@@ -108,8 +116,12 @@ pub fn datasets(cmd: DatasetsCmd) -> Result<()> {
             seed,
             batch.unwrap_or(2),
             noise.unwrap_or_else(|| uapa_core::envs::demos::default_noise(env)),
+            recorded,
             &out,
         );
+    }
+    if !recorded.is_executed() {
+        bail!("--record expert is for scripted data (--kind scripted on lift, can, square or kitchen)");
     }
     let batch = batch.unwrap_or(8);
     let kind = DatasetKind::parse(&kind).ok_or_else(|| {
@@ -186,9 +198,13 @@ fn scripted(
     seed: u64,
     workers: usize,
     noise: Vec<f64>,
+    recorded: Recorded,
     out: &std::path::Path,
 ) -> Result<()> {
     let random = kind == "random" && env.is_manipulation();
+    if random && !recorded.is_executed() {
+        bail!("--record expert needs an expert: use it with --kind scripted");
+    }
     if kind != "scripted" && !random {
         bail!(
             "{} data come from a scripted expert or random actions: use --kind scripted or --kind random (got {kind:?})",
@@ -219,6 +235,7 @@ fn scripted(
         seed,
         workers,
         horizon: None,
+        recorded,
     };
     let mut tick = |n: usize| b.set_position(n as u64);
     let demos = if random {

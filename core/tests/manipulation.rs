@@ -3,7 +3,7 @@
 //! interpreter is absent (plain `cargo test` on a machine without the set-up).
 
 use uapa_core::envs::rollout::{collect_in, Episodes};
-use uapa_core::envs::scripted::{self, yaw, Noisy};
+use uapa_core::envs::scripted::{self, yaw, Noisy, Recorded};
 use uapa_core::envs::{step_all, Env, EnvError, EnvKind, WorkerEnv, WorkerOptions};
 
 fn options(kind: EnvKind) -> Option<WorkerOptions> {
@@ -186,6 +186,7 @@ fn the_scripted_experts_succeed_without_noise() {
         let policy = Noisy {
             expert: expert.as_ref(),
             noise: 0.0,
+            recorded: Recorded::Executed,
         };
         let spec = Episodes {
             episodes,
@@ -216,6 +217,45 @@ fn the_scripted_experts_succeed_without_noise() {
 }
 
 #[test]
+fn dart_data_execute_the_same_noisy_actions_and_record_the_experts_own() {
+    // Same seed, same noise: the episodes run through the same states (the RNG draws are
+    // the same), only the recorded actions differ; the expert's recorded actions are its
+    // noiseless ones for the states the noisy execution reached.
+    let Some((mut envs, wspec)) = envs(EnvKind::Lift, 40, 1) else {
+        return;
+    };
+    let expert = scripted::expert(EnvKind::Lift, &wspec).expect("an expert");
+    let spec = Episodes {
+        episodes: 1,
+        max_steps: None,
+        seed: 42,
+        stop_on_success: true,
+    };
+    let mut runs = Vec::new();
+    for recorded in [Recorded::Executed, Recorded::Expert] {
+        let policy = Noisy {
+            expert: expert.as_ref(),
+            noise: 0.5,
+            recorded,
+        };
+        runs.push(collect_in(&policy, &mut envs, &spec, &mut |_| {}).expect("collect"));
+    }
+    let (exec, dart) = (&runs[0].store, &runs[1].store);
+    assert_eq!(exec.observations.data, dart.observations.data);
+    assert_ne!(exec.actions.data, dart.actions.data);
+    for r in 0..dart.len() {
+        let obs: Vec<f64> = dart.observations.row(r).iter().map(|&x| x as f64).collect();
+        let want = expert.action(&obs);
+        for (j, (&got, w)) in dart.actions.row(r).iter().zip(want).enumerate() {
+            assert!(
+                (got as f64 - w.clamp(-1.0, 1.0)).abs() < 1e-3,
+                "row {r} dim {j}: recorded {got}, the expert says {w}"
+            );
+        }
+    }
+}
+
+#[test]
 fn the_can_expert_neither_pushes_the_can_nor_stalls_above_it() {
     // Regression: the Can expert approached at its hover height, 5 cm above the can's
     // centre, where the open fingers sweep into the ~12 cm can and push it; it then sat
@@ -229,6 +269,7 @@ fn the_can_expert_neither_pushes_the_can_nor_stalls_above_it() {
     let policy = Noisy {
         expert: expert.as_ref(),
         noise: 0.0,
+        recorded: Recorded::Executed,
     };
     for seed in [56, 67] {
         let spec = Episodes {

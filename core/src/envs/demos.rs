@@ -18,7 +18,7 @@ use std::path::Path;
 use crate::data::store::TrajectoryStore;
 use crate::envs::reply::WorkerSpec;
 use crate::envs::rollout::{collect_in, Episodes, RandomPolicy};
-use crate::envs::scripted::{self, Noisy};
+use crate::envs::scripted::{self, Noisy, Recorded};
 use crate::envs::{Env, EnvError, EnvKind, WorkerEnv, WorkerOptions};
 use crate::io::robomimic::{self, WriteOptions};
 use crate::io::ReadResult;
@@ -58,6 +58,9 @@ pub struct ScriptedSpec {
     pub workers: usize,
     /// Episode length (default: the task's horizon).
     pub horizon: Option<usize>,
+    /// The action recorded per step: the executed, noisy one (graded demonstrations) or
+    /// the expert's own (DART).
+    pub recorded: Recorded,
 }
 
 /// Scripted demonstrations and what they achieved.
@@ -186,6 +189,7 @@ pub fn generate(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<
         let policy = Noisy {
             expert: expert.as_ref(),
             noise,
+            recorded: spec.recorded,
         };
         let c = collect_in(&policy, &mut envs, &episodes, &mut |n| {
             progress(done_before + n)
@@ -212,6 +216,10 @@ pub fn generate(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<
             .collect::<Vec<_>>()
             .join(","),
     );
+    demos
+        .store
+        .metadata
+        .insert("recorded_actions".into(), spec.recorded.name().into());
     Ok(demos)
 }
 

@@ -14,6 +14,20 @@ use crate::data::store::TrajectoryStore;
 pub trait Policy {
     /// Writes the action for `obs` into `out` (length = action width).
     fn act(&self, obs: &[f64], rng: &mut ChaCha8Rng, out: &mut [f64]);
+    /// Writes the action to execute into `out` and the one to record for this step into
+    /// `recorded`. By default they are the same ([`Policy::act`]); a scripted expert with
+    /// DART-style data executes a perturbed action and records its own
+    /// ([`crate::envs::scripted::Recorded::Expert`]).
+    fn act_recorded(
+        &self,
+        obs: &[f64],
+        rng: &mut ChaCha8Rng,
+        out: &mut [f64],
+        recorded: &mut [f64],
+    ) {
+        self.act(obs, rng, out);
+        recorded.copy_from_slice(out);
+    }
     /// A short name for metadata.
     fn name(&self) -> String;
 }
@@ -194,12 +208,13 @@ pub fn collect_in(
     let mut total = 0usize;
     let limit = spec.max_steps.unwrap_or(usize::MAX);
     let mut actions: Vec<Vec<f64>> = vec![vec![0.0; act_dim]; slots.len()];
+    let mut recorded: Vec<Vec<f64>> = vec![vec![0.0; act_dim]; slots.len()];
     let mut states: Vec<Vec<f64>> = vec![Vec::new(); slots.len()];
     while slots.iter().any(Option::is_some) {
         for (i, slot) in slots.iter_mut().enumerate() {
             let Some(s) = slot.as_mut() else { continue };
-            policy.act(&s.obs, &mut s.rng, &mut actions[i]);
-            for a in actions[i].iter_mut() {
+            policy.act_recorded(&s.obs, &mut s.rng, &mut actions[i], &mut recorded[i]);
+            for a in actions[i].iter_mut().chain(recorded[i].iter_mut()) {
                 *a = a.clamp(-1.0, 1.0);
             }
             states[i] = s.env.state();
@@ -234,7 +249,7 @@ pub fn collect_in(
             let r = &mut s.rows;
             r.obs.extend(s.obs.iter().map(|&x| x as f32));
             r.next.extend(step.obs.iter().map(|&x| x as f32));
-            r.act.extend(actions[i].iter().map(|&x| x as f32));
+            r.act.extend(recorded[i].iter().map(|&x| x as f32));
             r.rew.push(step.reward as f32);
             r.term.push(terminated);
             r.timeout.push(time_up && !terminated);

@@ -100,12 +100,61 @@ pub trait Expert: Send + Sync {
     fn task(&self) -> &'static str;
 }
 
+/// Which action a scripted demonstration records for a step.
+///
+/// `Executed` (the default) records what the arm did, noise included: the demonstrations
+/// are then of graded quality, the spread preference labels need. `Expert` records the
+/// expert's own, noiseless action for the state the noisy execution reached: DART (Laskey
+/// et al., 2017, "DART: Noise Injection for Robust Imitation Learning"). Its data show
+/// how to recover from perturbed states, which a policy cloned from noiseless or
+/// executed-noise demonstrations never sees; on Franka Kitchen a BC policy of such data
+/// leaves the demonstrated states after a few wrong steps and does not come back
+/// (`datasets/README.md`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Recorded {
+    /// The executed, noisy action.
+    #[default]
+    Executed,
+    /// The expert's noiseless action (DART).
+    Expert,
+}
+
+impl Recorded {
+    /// The names [`Recorded::parse`] accepts.
+    pub const NAMES: &'static str = "executed or expert";
+
+    /// `executed` or `expert`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "executed" => Some(Recorded::Executed),
+            "expert" => Some(Recorded::Expert),
+            _ => None,
+        }
+    }
+
+    /// Whether this is the default, [`Recorded::Executed`] (left out of configs then).
+    pub fn is_executed(&self) -> bool {
+        *self == Recorded::Executed
+    }
+
+    /// The name [`Recorded::parse`] reads.
+    pub fn name(self) -> &'static str {
+        match self {
+            Recorded::Executed => "executed",
+            Recorded::Expert => "expert",
+        }
+    }
+}
+
 /// An [`Expert`] with Gaussian noise on its translation actions: a [`Policy`].
 pub struct Noisy<'a> {
     /// The expert.
     pub expert: &'a dyn Expert,
     /// Standard deviation of the noise on the three translation actions.
     pub noise: f64,
+    /// The action recorded: the executed one or the expert's own.
+    pub recorded: Recorded,
 }
 
 impl Policy for Noisy<'_> {
@@ -114,8 +163,27 @@ impl Policy for Noisy<'_> {
         noisy(&a, self.expert.noisy_dims(), self.noise, rng, out);
     }
 
+    fn act_recorded(
+        &self,
+        obs: &[f64],
+        rng: &mut ChaCha8Rng,
+        out: &mut [f64],
+        recorded: &mut [f64],
+    ) {
+        let a = self.expert.action(obs);
+        noisy(&a, self.expert.noisy_dims(), self.noise, rng, out);
+        match self.recorded {
+            Recorded::Executed => recorded.copy_from_slice(out),
+            Recorded::Expert => recorded.copy_from_slice(&a),
+        }
+    }
+
     fn name(&self) -> String {
-        format!("{}-expert-noise{}", self.expert.task(), self.noise)
+        let dart = match self.recorded {
+            Recorded::Executed => "",
+            Recorded::Expert => "-dart",
+        };
+        format!("{}-expert-noise{}{dart}", self.expert.task(), self.noise)
     }
 }
 
@@ -170,6 +238,48 @@ mod tests {
                 "{env:?}: {msg}"
             );
         }
+    }
+
+    /// An expert whose action is fixed: what `Noisy` records is then checkable exactly.
+    struct Fixed;
+    impl Expert for Fixed {
+        fn action(&self, _obs: &[f64]) -> Vec<f64> {
+            vec![0.5, -0.25, 0.0, 0.1, 0.0, 0.0, 1.0]
+        }
+        fn task(&self) -> &'static str {
+            "fixed"
+        }
+    }
+
+    #[test]
+    fn dart_records_the_expert_action_and_executes_the_noisy_one() {
+        use rand::SeedableRng;
+        let a = Fixed.action(&[]);
+        for recorded in [Recorded::Executed, Recorded::Expert] {
+            let p = Noisy {
+                expert: &Fixed,
+                noise: 0.3,
+                recorded,
+            };
+            let mut rng = ChaCha8Rng::seed_from_u64(7);
+            let (mut out, mut rec) = (vec![0.0; 7], vec![0.0; 7]);
+            p.act_recorded(&[], &mut rng, &mut out, &mut rec);
+            // The noise moves the three translations only.
+            assert!((0..3).all(|i| out[i] != a[i]), "{out:?}");
+            assert_eq!(out[3..], a[3..]);
+            match recorded {
+                Recorded::Executed => assert_eq!(rec, out),
+                Recorded::Expert => assert_eq!(rec, a),
+            }
+            // The executed action is the same whichever is recorded (same RNG draws).
+            let mut rng = ChaCha8Rng::seed_from_u64(7);
+            let mut plain = vec![0.0; 7];
+            p.act(&[], &mut rng, &mut plain);
+            assert_eq!(plain, out);
+        }
+        assert_eq!(Recorded::parse("expert"), Some(Recorded::Expert));
+        assert_eq!(Recorded::parse("executed"), Some(Recorded::Executed));
+        assert_eq!(Recorded::parse("dart"), None);
     }
 
     #[test]

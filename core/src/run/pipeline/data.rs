@@ -22,7 +22,7 @@ pub fn dataset(
         None => {
             let g = &cfg.data.generate;
             let p = work.join(format!(
-                "{}-{}-{}-s{}{}.hdf5",
+                "{}-{}-{}-s{}{}{}.hdf5",
                 env.d4rl_name(),
                 g.kind,
                 g.steps,
@@ -30,7 +30,8 @@ pub fn dataset(
                 g.noise.as_ref().map_or(String::new(), |n| {
                     let levels: Vec<String> = n.iter().map(|x| x.to_string()).collect();
                     format!("-noise{}", levels.join("_"))
-                })
+                }),
+                if g.record.is_executed() { "" } else { "-dart" }
             ));
             if !p.exists() && env.is_manipulation() {
                 scripted_dataset(env, g, &p, work, progress)?;
@@ -109,6 +110,7 @@ fn scripted_dataset(
         seed: g.seed,
         workers: std::thread::available_parallelism().map_or(2, |n| n.get()),
         horizon: None,
+        recorded: g.record,
     };
     let demos = crate::envs::demos::generate(&spec, &mut |n| {
         progress(Progress::Tick {

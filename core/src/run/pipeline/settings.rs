@@ -59,6 +59,11 @@ pub struct GenerateSettings {
     /// Left out of configs and of the cached file's name when unset.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub noise: Option<Vec<f64>>,
+    /// `scripted` only: the action recorded per step, `executed` (the default: graded
+    /// demonstrations) or `expert` (DART, [`crate::envs::scripted::Recorded`]). Left out of
+    /// configs when `executed`; `expert` adds `-dart` to the cached file's name.
+    #[serde(skip_serializing_if = "crate::envs::scripted::Recorded::is_executed")]
+    pub record: crate::envs::scripted::Recorded,
 }
 
 impl Default for GenerateSettings {
@@ -68,6 +73,7 @@ impl Default for GenerateSettings {
             steps: 20_000,
             seed: 42,
             noise: None,
+            record: crate::envs::scripted::Recorded::Executed,
         }
     }
 }
