@@ -24,6 +24,8 @@ expert --seed 42` (variance of the 9 dims: 0.70 0.05 0.26 0.57 0.45 0.32 0.35 1.
 - HID 1024, 3000 steps: loss 0.157; error 0.52 0.06 0.18 0.37 0.38 0.33 0.20 0.45 0.45.
 - 20 000 steps: loss 0.132; error 0.45 0.06 0.17 0.34 0.32 0.30 0.19 0.43 0.42.
 - FILM=1, 3000 steps: loss 0.142; error 0.47 0.05 0.16 0.34 0.33 0.30 0.19 0.36 0.35.
+- H=1 (one action, no chunk), 3000 steps: loss 0.160; error 0.51 0.05 0.18 0.37 0.38 0.35 0.22
+  0.43 0.43; two samples differ by 0.49 0.04 0.17 0.32 0.37 0.33 0.18 0.44 0.44: not the chunk.
 The spread of the samples stays near the actions' own variance in every variant; the
 gripper's two ±1 values are drawn wrong ~10 % of the time, the failure the closed loop shows
 (the hand closes early on the way to the microwave handle).
