@@ -26,6 +26,15 @@ expert --seed 42` (variance of the 9 dims: 0.70 0.05 0.26 0.57 0.45 0.32 0.35 1.
 - FILM=1, 3000 steps: loss 0.142; error 0.47 0.05 0.16 0.34 0.33 0.30 0.19 0.36 0.35.
 - H=1 (one action, no chunk), 3000 steps: loss 0.160; error 0.51 0.05 0.18 0.37 0.38 0.35 0.22
   0.43 0.43; two samples differ by 0.49 0.04 0.17 0.32 0.37 0.33 0.18 0.44 0.44: not the chunk.
+- PRED=x0 (the network predicts the clean chunk, diffusers' "sample" prediction), H=1, 3000
+  steps: loss 0.083; error 0.40 0.04 0.13 0.27 0.26 0.24 0.13 0.24 0.24; samples differ by 0.33
+  0.01 0.08 0.19 0.21 0.19 0.08 0.24 0.24. With FILM=1 too: error 0.35 0.03 0.11 0.22 0.20
+  0.22 0.10 0.21 0.20, samples differ by 0.31 0.02 0.09 0.18 0.19 0.17 0.07 0.22 0.23. The
+  error is then about half the samples' spread (half the squared difference of two samples)
+  plus a bias close to the regression's whole error: the mean is learned about as well as
+  by regression, the spread around it is what a sampled action adds.
+The next things to try in uapa: x0 prediction and FiLM conditioning as ε-net options, and
+a measured closed loop with them.
 The spread of the samples stays near the actions' own variance in every variant; the
 gripper's two ±1 values are drawn wrong ~10 % of the time, the failure the closed loop shows
 (the hand closes early on the way to the microwave handle).
@@ -44,6 +53,7 @@ for o, a in zip(Os, As):
     for s in range(len(o)):
         C.append(no(o[s])); X.append(np.stack([na(a[min(s + k, len(a) - 1)]) for k in range(H)]))
 C = torch.tensor(np.array(C)); X = torch.tensor(np.array(X)); N, AD = len(C), X.shape[2]
+X0 = os.environ.get('PRED') == 'x0'  # predict the clean chunk instead of the noise
 T = 100; sc = 0.008
 ab = torch.tensor([math.cos(((t / T) + sc) / (1 + sc) * math.pi / 2) ** 2 for t in range(T + 1)], dtype=torch.float64)
 betas = torch.clamp(1 - ab[1:] / ab[:-1], max=0.999); abar = torch.cumprod(1 - betas, 0).float()
@@ -73,15 +83,16 @@ for s in range(steps):
     for g in opt.param_groups: g['lr'] = lr(s)
     i = torch.randint(0, N, (256,)); x0 = X[i]; c = C[i]; t = torch.randint(0, T, (256,)); e = torch.randn_like(x0)
     a_ = abar[t][:, None, None]; xt = a_.sqrt() * x0 + (1 - a_).sqrt() * e
-    loss = ((eps_net(xt, t, c) - e) ** 2).mean(); opt.zero_grad(); loss.backward(); opt.step()
+    target = x0 if X0 else e
+    loss = ((eps_net(xt, t, c) - target) ** 2).mean(); opt.zero_grad(); loss.backward(); opt.step()
     if s % 1000 == 0 or s == steps - 1: print(s, float(loss), flush=True)
 @torch.no_grad()
 def ddim(c, k=10, seed=7):
     g = torch.Generator().manual_seed(seed); x = torch.randn(len(c), H, AD, generator=g)
     ts = [int(v) for v in np.linspace(T - 1, 0, k).round()]
     for j, t in enumerate(ts):
-        a_ = abar[t]; e = eps_net(x, torch.full((len(c),), t), c)
-        x0 = ((x - (1 - a_).sqrt() * e) / a_.sqrt()).clamp(-1, 1); e = (x - a_.sqrt() * x0) / (1 - a_).sqrt()
+        a_ = abar[t]; out = eps_net(x, torch.full((len(c),), t), c)
+        x0 = (out if X0 else (x - (1 - a_).sqrt() * out) / a_.sqrt()).clamp(-1, 1); e = (x - a_.sqrt() * x0) / (1 - a_).sqrt()
         ap = abar[ts[j + 1]] if j + 1 < len(ts) else torch.tensor(1.0); x = ap.sqrt() * x0 + (1 - ap).sqrt() * e
     return x
 rows = torch.arange(0, N, N // 1000); s1 = ddim(C[rows], seed=7)[:, 0]; s2 = ddim(C[rows], seed=8)[:, 0]; y = X[rows][:, 0]
