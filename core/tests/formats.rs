@@ -190,6 +190,7 @@ fn robomimic_dataset_round_trip_with_masks_and_numeric_demo_order() {
             obs: true,
             masks,
             env_args: Some(args),
+            uapa_demos: None,
         },
     )
     .unwrap();

@@ -191,7 +191,8 @@ fn kitchen_random_and_scripted_data_train_and_evaluate_with_p1_to_p4() {
     assert_eq!(e["tasks"], 4);
 
     // The scripted expert: its noiseless episode (reset seed 42) does all four sub-tasks,
-    // and the generator reports p1–p4 per noise level.
+    // and the generator reports p1–p4 per noise level. DART recording (noiseless here, so
+    // the same episode) is written into the file's provenance attribute.
     let ds = dir.path().join("kitchen-scripted.hdf5");
     let o = run(&[
         "datasets",
@@ -203,6 +204,8 @@ fn kitchen_random_and_scripted_data_train_and_evaluate_with_p1_to_p4() {
         "1",
         "--noise",
         "0",
+        "--record",
+        "expert",
         "--out",
         ds.to_str().unwrap(),
     ]);
@@ -211,5 +214,34 @@ fn kitchen_random_and_scripted_data_train_and_evaluate_with_p1_to_p4() {
     assert!(
         out.contains("1 successful (100 %); p1 100 %, p2 100 %, p3 100 %, p4 100 %"),
         "{out}"
+    );
+    let o = run(&["inspect", ds.to_str().unwrap(), "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("inspect --json");
+    let prov: serde_json::Value = serde_json::from_str(
+        v["metadata"]["data@uapa_demos"]
+            .as_str()
+            .expect("provenance"),
+    )
+    .unwrap();
+    assert_eq!(prov["recorded_actions"], "expert", "{prov}");
+    assert_eq!(prov["noise_levels"], serde_json::json!([0.0]), "{prov}");
+    assert_eq!(prov["generator"], "uapa scripted", "{prov}");
+    // A wrong --record value is refused, naming the accepted ones.
+    let o = run(&[
+        "datasets",
+        "generate",
+        "kitchen",
+        "--kind",
+        "scripted",
+        "--record",
+        "clean",
+        "--out",
+        ds.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o.stderr).contains("executed or expert"),
+        "{}",
+        text(&o.stderr)
     );
 }

@@ -11,6 +11,10 @@
 //! The file is a robomimic *dataset*: `data/demo_N` with `obs/` and `next_obs/` per key,
 //! `actions`, `rewards` (robosuite's shaped reward), `dones`, `states` (MjSimState), masks
 //! `train` / `valid` (90 % / 10 %, [`valid_split`]), and `data@env_args` as the worker built the task.
+//! `data@uapa_demos` (JSON, version 1) says how uapa made them: `generator` (`uapa scripted`
+//! or `uapa random`), `noise_levels` (σ per level, scripted only) and `recorded_actions`
+//! (`executed` or `expert`, DART: [`crate::envs::scripted::Recorded`]; scripted only). Files
+//! written before it have no such attribute.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -243,6 +247,29 @@ pub fn valid_split(n: usize) -> Vec<bool> {
         .collect()
 }
 
+/// `data@uapa_demos`: how the demonstrations were made, from the store's metadata
+/// (`generator`, `noise_levels`, `recorded_actions`; absent keys are left out).
+fn provenance(demos: &Demos) -> serde_json::Value {
+    let m = &demos.store.metadata;
+    let mut out = serde_json::Map::new();
+    out.insert("version".into(), 1.into());
+    if let Some(g) = m.get("generator") {
+        out.insert("generator".into(), g.clone().into());
+    }
+    if let Some(levels) = m.get("noise_levels") {
+        let v: Vec<serde_json::Value> = levels
+            .split(',')
+            .filter_map(|x| x.parse::<f64>().ok())
+            .map(serde_json::Value::from)
+            .collect();
+        out.insert("noise_levels".into(), v.into());
+    }
+    if let Some(r) = m.get("recorded_actions") {
+        out.insert("recorded_actions".into(), r.clone().into());
+    }
+    out.into()
+}
+
 /// Writes demonstrations as a robomimic dataset with `train` / `valid` masks
 /// ([`valid_split`]).
 pub fn write(path: &Path, demos: &Demos) -> ReadResult<()> {
@@ -271,6 +298,7 @@ pub fn write(path: &Path, demos: &Demos) -> ReadResult<()> {
             obs: true,
             masks,
             env_args: Some(demos.env_args.clone()),
+            uapa_demos: Some(provenance(demos)),
         },
     )
 }

@@ -171,7 +171,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> ReadResult<RobomimicData> {
     }
 
     let mut metadata = BTreeMap::new();
-    for k in ["env", "date", "time", "repository_version"] {
+    for k in ["env", "date", "time", "repository_version", "uapa_demos"] {
         if let Some(v) = h5::attr_text(path, &data, k)? {
             metadata.insert(format!("data@{k}"), v);
         }
@@ -472,6 +472,9 @@ pub struct WriteOptions {
     pub masks: BTreeMap<String, Vec<String>>,
     /// `data@env_args` JSON.
     pub env_args: Option<serde_json::Value>,
+    /// How uapa made the data (`data@uapa_demos` JSON: generator, noise levels, which
+    /// actions were recorded; [`crate::envs::demos::write`]). robomimic's loaders ignore it.
+    pub uapa_demos: Option<serde_json::Value>,
 }
 
 /// Writes `store` as a robomimic rollout (or, with masks, dataset) file, atomically. Each
@@ -499,12 +502,14 @@ fn write_to(path: &Path, s: &TrajectoryStore, o: &WriteOptions) -> ReadResult<()
         .create("total")
         .and_then(|a| a.write_scalar(&(s.len() as i64)))
         .map_err(|e| err("data@total", e))?;
-    if let Some(args) = &o.env_args {
-        let t: VarLenUnicode = args.to_string().parse().expect("JSON has no NUL");
-        data.new_attr::<VarLenUnicode>()
-            .create("env_args")
-            .and_then(|a| a.write_scalar(&t))
-            .map_err(|e| err("data@env_args", e))?;
+    for (key, json) in [("env_args", &o.env_args), ("uapa_demos", &o.uapa_demos)] {
+        if let Some(v) = json {
+            let t: VarLenUnicode = v.to_string().parse().expect("JSON has no NUL");
+            data.new_attr::<VarLenUnicode>()
+                .create(key)
+                .and_then(|a| a.write_scalar(&t))
+                .map_err(|e| err(&format!("data@{key}"), e))?;
+        }
     }
     for (i, ep) in s.episodes.iter().enumerate() {
         let name = ep.name.clone().unwrap_or_else(|| format!("demo_{i}"));
