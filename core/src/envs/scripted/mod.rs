@@ -109,7 +109,10 @@ pub trait Expert: Send + Sync {
 /// how to recover from perturbed states, which a policy cloned from noiseless or
 /// executed-noise demonstrations never sees; on Franka Kitchen a BC policy of such data
 /// leaves the demonstrated states after a few wrong steps and does not come back
-/// (`datasets/README.md`).
+/// (`datasets/README.md`). Rewards, dones and successes stay those of the executed
+/// episode, so DART data are for training a reference: segment preference labels cut from
+/// them (`label.unit = "segment"`) would rank windows by returns their recorded actions did
+/// not earn. The robot presets label the reference's own rollouts instead.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Recorded {
