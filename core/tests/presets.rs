@@ -64,4 +64,20 @@ fn out_of_range_alignment_settings_are_named() {
         let e = TrainConfig::from_file(&p).unwrap_err().to_string();
         assert!(e.contains(want), "{key} = {value}: {e}");
     }
+    // DART recording needs a scripted expert; quick.toml is a locomotion preset.
+    let text = base.replace(
+        "[data.generate]\n",
+        "[data.generate]\nrecord = \"expert\"\n",
+    );
+    assert!(
+        text.contains("record = \"expert\""),
+        "quick.toml has [data.generate]"
+    );
+    let p = dir.path().join("c.toml");
+    std::fs::write(&p, text).unwrap();
+    let e = TrainConfig::from_file(&p).unwrap_err().to_string();
+    assert!(
+        e.contains("`data.generate.record = \"expert\"` needs a scripted expert"),
+        "{e}"
+    );
 }

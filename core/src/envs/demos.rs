@@ -82,6 +82,8 @@ pub struct Demos {
     pub tasks: u32,
     /// The workers' `env_args` (robomimic's form).
     pub env_args: serde_json::Value,
+    /// The action each step recorded (scripted data); `None` for random actions.
+    pub recorded: Option<Recorded>,
 }
 
 /// Uniform random actions in [−1, 1] in any manipulation task (`spec.noise` is unused):
@@ -154,6 +156,7 @@ fn finish(
         sub_tasks,
         tasks,
         env_args,
+        recorded: None,
     }
 }
 
@@ -220,10 +223,7 @@ pub fn generate(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<
             .collect::<Vec<_>>()
             .join(","),
     );
-    demos
-        .store
-        .metadata
-        .insert("recorded_actions".into(), spec.recorded.name().into());
+    demos.recorded = Some(spec.recorded);
     Ok(demos)
 }
 
@@ -247,27 +247,19 @@ pub fn valid_split(n: usize) -> Vec<bool> {
         .collect()
 }
 
-/// `data@uapa_demos`: how the demonstrations were made, from the store's metadata
-/// (`generator`, `noise_levels`, `recorded_actions`; absent keys are left out).
+/// `data@uapa_demos`: how the demonstrations were made (noise levels and recorded actions
+/// for scripted data only).
 fn provenance(demos: &Demos) -> serde_json::Value {
-    let m = &demos.store.metadata;
-    let mut out = serde_json::Map::new();
-    out.insert("version".into(), 1.into());
-    if let Some(g) = m.get("generator") {
-        out.insert("generator".into(), g.clone().into());
+    let mut out = serde_json::json!({ "version": 1 });
+    if let Some(g) = demos.store.metadata.get("generator") {
+        out["generator"] = g.as_str().into();
     }
-    if let Some(levels) = m.get("noise_levels") {
-        let v: Vec<serde_json::Value> = levels
-            .split(',')
-            .filter_map(|x| x.parse::<f64>().ok())
-            .map(serde_json::Value::from)
-            .collect();
-        out.insert("noise_levels".into(), v.into());
+    if let Some(r) = demos.recorded {
+        let sigmas: Vec<f64> = demos.levels.iter().map(|l| l.0).collect();
+        out["noise_levels"] = sigmas.into();
+        out["recorded_actions"] = r.name().into();
     }
-    if let Some(r) = m.get("recorded_actions") {
-        out.insert("recorded_actions".into(), r.clone().into());
-    }
-    out.into()
+    out
 }
 
 /// Writes demonstrations as a robomimic dataset with `train` / `valid` masks

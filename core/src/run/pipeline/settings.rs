@@ -215,12 +215,16 @@ impl TrainConfig {
         Ok(cfg)
     }
 
-    /// Checks what deserialising cannot: the environment is one uapa knows and the
-    /// alignment settings are in range.
+    /// Checks what deserialising cannot: the environment is one uapa knows, DART recording
+    /// is asked of a task with a scripted expert, and the alignment settings are in range.
     pub fn check(&self) -> Result<(), String> {
-        env_of(self)
-            .map(|_| ())
-            .map_err(|e| format!("`data.env`: {e}"))?;
+        let env = env_of(self).map_err(|e| format!("`data.env`: {e}"))?;
+        if !self.data.generate.record.is_executed() && !env.is_manipulation() {
+            return Err(format!(
+                "`data.generate.record = \"expert\"` needs a scripted expert (lift, can, square, kitchen); {} data come from behaviour policies: remove it",
+                env.d4rl_name()
+            ));
+        }
         self.align.check()
     }
 }
