@@ -101,13 +101,51 @@ fn hopper_matches_gymnasium_bit_for_bit() {
     conform("Hopper", EnvKind::Hopper);
 }
 
+/// Set in the child process that [`mujoco_warnings_go_to_the_hook_not_a_log_file`] starts.
+const HOOK_CHILD: &str = "UAPA_TEST_MUJOCO_HOOK_CHILD";
+
 #[test]
 fn mujoco_warnings_go_to_the_hook_not_a_log_file() {
-    // Hopper's XML makes MuJoCo 3.17 warn (deprecated `settotalmass`); without the hook that
-    // warning lands in MUJOCO_LOG.TXT in the working folder.
-    let _env = Locomotion::new(LocomotionConfig::new(EnvKind::Hopper)).unwrap();
-    let msgs = uapa_core::envs::locomotion::mujoco_messages();
-    assert!(msgs.iter().any(|m| m.contains("settotalmass")), "{msgs:?}");
-    let log = std::env::current_dir().unwrap().join("MUJOCO_LOG.TXT");
-    assert!(!log.exists(), "{} was written", log.display());
+    // HalfCheetah's XML (gymnasium 1.4.0) makes MuJoCo 3.17 warn (deprecated
+    // `settotalmass`); without the hook that warning lands in MUJOCO_LOG.TXT in the working
+    // folder.
+    //
+    // Regression (CI, stop 33): this test loaded Hopper, whose XML has no `settotalmass`, and
+    // passed only when the HalfCheetah conformance test, on another thread of the same
+    // process, had compiled its model first; when it had not, the warning was missing from
+    // the process-wide message list. The check now loads the model that warns, in a child
+    // process of this test binary, alone and in an empty working folder, so nothing else
+    // shares its hook or writes to the folder it checks for MUJOCO_LOG.TXT.
+    if std::env::var_os(HOOK_CHILD).is_some() {
+        let _env = Locomotion::new(LocomotionConfig::new(EnvKind::HalfCheetah)).unwrap();
+        let msgs = uapa_core::envs::locomotion::mujoco_messages();
+        assert!(msgs.iter().any(|m| m.contains("settotalmass")), "{msgs:?}");
+        let log = std::env::current_dir().unwrap().join("MUJOCO_LOG.TXT");
+        assert!(!log.exists(), "{} was written", log.display());
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "mujoco_warnings_go_to_the_hook_not_a_log_file",
+            "--test-threads=1",
+            "--nocapture",
+        ])
+        .env(HOOK_CHILD, "1")
+        .current_dir(dir.path())
+        .output()
+        .expect("the test binary runs again");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "child check failed:\n{text}");
+    // Guards against a filter that runs nothing and passes.
+    assert!(text.contains("1 passed"), "the child ran no test:\n{text}");
+    assert!(
+        !dir.path().join("MUJOCO_LOG.TXT").exists(),
+        "MUJOCO_LOG.TXT was written"
+    );
 }
