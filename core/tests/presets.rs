@@ -81,3 +81,34 @@ fn out_of_range_alignment_settings_are_named() {
         "{e}"
     );
 }
+
+/// The paper presets' Beta model is Table 7's column for their task family (transcribed from
+/// the paper's App. D.5: width 256 and 4 heads everywhere; Robomimic and Kitchen 2 layers,
+/// lr 2e-5, batch 32; D4RL 1 layer, lr 3e-5, batch 64). Regression: the robomimic presets
+/// had the D4RL column.
+#[test]
+fn paper_presets_use_table_7_for_their_task_family() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../presets");
+    let robot = (2, 2e-5, 32);
+    let d4rl = (1, 3e-5, 64);
+    for (file, (layers, lr, batch)) in [
+        ("lift-paper.toml", robot),
+        ("can-paper.toml", robot),
+        ("square-paper.toml", robot),
+        ("kitchen-paper.toml", robot),
+        ("paper.toml", d4rl),
+    ] {
+        let c = TrainConfig::from_file(&dir.join(file)).unwrap();
+        let a = &c.align;
+        assert_eq!(
+            (a.prior_width, a.prior_heads, a.prior_layers, a.prior_batch),
+            (256, 4, layers, batch),
+            "{file}"
+        );
+        assert!(
+            (a.prior_lr - lr).abs() < 1e-12,
+            "{file}: prior_lr {}",
+            a.prior_lr
+        );
+    }
+}
