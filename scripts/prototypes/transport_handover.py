@@ -41,6 +41,17 @@ Measured on 2026-12-21 (noiseless, horizon 700, seeds 0-9):
   hanging head-down, a stable equilibrium) and robot1 taking the vertical handle below it
   with fingers closing horizontally (it then hangs from robot1 too) and dropping it into
   the bin from z >= 1.2; or joint positions in the worker's privileged fields.
+Measured on 2026-12-22 (issue 25, `transport_expert.py` with robot1 closing within 6 mm
+of the handle like robot0, instead of 1.5 cm): 0 of seeds 0, 1, 7, 9 at horizon 700. The
+hammer's geometry from the simulator (payload body frame = handle centre, handle along
+local z, half-length 0.10, radius 0.015): head box centred at z +0.1163 (half-sizes 0.0325
+x, 0.0163 y and z), subtree centre of mass at z +0.0527, mass 0.049 kg. On seed 0 robot0
+grasps at +0.069 along the handle (the head's side of the centre of mass, so statics about
+the grasp would lift the head) and the head still goes down while lifting: the handle
+axis's z-component runs 0 -> -0.37 -> -0.79 -> -0.89 over a 20 cm lift (steps 175-201),
+then the "held" test fails and robot0 lets go. Something other than gravity about the
+grasp point turns it (pad contacts off the handle axis, or the fingers' closing motion);
+a next attempt should log the contact points of the pads with the handle.
 Knobs (environment): T0OFF (robot0's grasp offset), ZAT0, LIFT0, TAIL (robot1's grasp, m
 towards the tail), HO (hand-over point of the handle centre), ORI_GAIN, PULL.
 """
