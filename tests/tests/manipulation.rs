@@ -194,21 +194,13 @@ fn kitchen_random_and_scripted_data_train_and_evaluate_with_p1_to_p4() {
     // and the generator reports p1–p4 per noise level. DART recording (noiseless here, so
     // the same episode) is written into the file's provenance attribute.
     let ds = dir.path().join("kitchen-scripted.hdf5");
-    let o = run(&[
-        "datasets",
-        "generate",
-        "kitchen",
-        "--kind",
-        "scripted",
-        "--episodes",
-        "1",
-        "--noise",
-        "0",
-        "--record",
-        "expert",
-        "--out",
-        ds.to_str().unwrap(),
-    ]);
+    let generate = |settings: &[&str]| {
+        let mut args = vec!["datasets", "generate", "kitchen", "--kind", "scripted"];
+        args.extend_from_slice(settings);
+        args.extend_from_slice(&["--out", ds.to_str().unwrap()]);
+        run(&args)
+    };
+    let o = generate(&["--episodes", "1", "--noise", "0", "--record", "expert"]);
     let out = text(&o.stdout);
     assert!(o.status.success(), "{}{}", out, text(&o.stderr));
     assert!(
@@ -227,17 +219,7 @@ fn kitchen_random_and_scripted_data_train_and_evaluate_with_p1_to_p4() {
     assert_eq!(prov["noise_levels"], serde_json::json!([0.0]), "{prov}");
     assert_eq!(prov["generator"], "uapa scripted", "{prov}");
     // A wrong --record value is refused, naming the accepted ones.
-    let o = run(&[
-        "datasets",
-        "generate",
-        "kitchen",
-        "--kind",
-        "scripted",
-        "--record",
-        "clean",
-        "--out",
-        ds.to_str().unwrap(),
-    ]);
+    let o = generate(&["--record", "clean"]);
     assert!(!o.status.success());
     assert!(
         text(&o.stderr).contains("executed or expert"),
