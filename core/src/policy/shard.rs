@@ -41,14 +41,26 @@ pub fn on_threads<T: Send, R: Send>(items: Vec<T>, job: impl Fn(T) -> R + Sync) 
 /// Shards for sampling on the chosen backend: the machine's available parallelism on the
 /// CPU backend (`flex`), where DDIM treats every row on its own and sharded chunks are
 /// bit-for-bit the unsharded ones (tested), so the count cannot change a result; 1 on the
-/// other backends, which parallelise a batch themselves.
+/// other backends, which parallelise a batch themselves. `UAPA_SAMPLING_SHARDS=N` (N ≥ 1)
+/// overrides it, e.g. `1` to time the unsharded sampler or to leave cores to other work; a
+/// value that is not a count ≥ 1 is ignored, as for `UAPA_EVAL_WORKERS`.
 pub fn sampling_shards() -> usize {
+    if let Some(n) = shard_override(std::env::var("UAPA_SAMPLING_SHARDS").ok().as_deref()) {
+        return n;
+    }
     match super::backend::Backend::from_env() {
         Ok(super::backend::Backend::Flex) | Err(_) => {
             std::thread::available_parallelism().map_or(1, |n| n.get())
         }
         Ok(_) => 1,
     }
+}
+
+/// The shard count an override variable's value asks for: a count ≥ 1, else none.
+fn shard_override(value: Option<&str>) -> Option<usize> {
+    value
+        .and_then(|v| v.trim().parse::<usize>().ok())
+        .filter(|&n| n >= 1)
 }
 
 /// A copy of an autodiff module with fresh autodiff leaves (same parameter ids and values):
@@ -102,6 +114,16 @@ mod tests {
         assert_eq!(shard_ranges(2, 4), vec![0..1, 1..2]);
         assert_eq!(shard_ranges(5, 1), vec![0..5]);
         assert_eq!(shard_ranges(0, 3), vec![0..0]);
+    }
+
+    #[test]
+    fn the_sampling_override_takes_counts_and_ignores_the_rest() {
+        assert_eq!(shard_override(Some("1")), Some(1));
+        assert_eq!(shard_override(Some(" 3 ")), Some(3));
+        assert_eq!(shard_override(Some("0")), None);
+        assert_eq!(shard_override(Some("two")), None);
+        assert_eq!(shard_override(Some("-1")), None);
+        assert_eq!(shard_override(None), None);
     }
 
     #[test]
