@@ -190,10 +190,23 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
     };
     uapa_core::policy::backend::Backend::from_env()?.device()?;
     let cfg = ExperimentConfig::from_file(config)?;
+    let only = match a.cells.as_deref() {
+        Some(spec) => Some(
+            uapa_core::run::cells::parse_cell_list(spec, cfg.cells()?.len())
+                .map_err(|e| anyhow!("--cells: {e}"))?,
+        ),
+        None => None,
+    };
     let bars = Bars::new();
     if a.backend == "slurm" {
+        if only.is_some() {
+            anyhow::bail!(
+                "--cells is for the local backend; with Slurm, submit the job script's array for those indices yourself (`sbatch --array=LIST {}`)",
+                out.join("slurm").join("array.sbatch").display()
+            );
+        }
         let (cells, todo) =
-            uapa_core::run::experiment::prepare_experiment(&cfg, out, &mut |p| bars.on(p))?;
+            uapa_core::run::experiment::prepare_experiment(&cfg, out, None, &mut |p| bars.on(p))?;
         bars.bar.finish_and_clear();
         let exe = std::env::current_exe().context("locating the uapa binary for the job script")?;
         let script = uapa_core::run::slurm::write_script(out, cells.len(), &exe, &cfg.slurm)?;
@@ -214,7 +227,7 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
         .unwrap_or_else(uapa_core::run::experiment::default_jobs)
         .max(1);
     let rec = crate::record::open(&a.record, "uapa experiment")?;
-    let rows = run_experiment_jobs(&cfg, out, jobs, a.force, &mut |p| {
+    let rows = run_experiment_jobs(&cfg, out, jobs, a.force, only.as_deref(), &mut |p| {
         if let Some(r) = &rec {
             r.progress(&p);
         }

@@ -178,6 +178,7 @@ builds the tables from what has finished.
 Examples:
   uapa experiment --config presets/compare-hopper.toml --out runs/exp --jobs 2
   uapa experiment --config presets/study-hopper.toml --out runs/study-hopper --jobs 2
+  uapa experiment --config presets/study-lift.toml --out runs/study-lift --cells 10-29,40-49
   uapa experiment --config presets/paper.toml --out /scratch/exp --backend slurm
   uapa experiment status /scratch/exp
   uapa experiment collect /scratch/exp")]
@@ -265,6 +266,11 @@ pub struct ExperimentArgs {
     /// changed since (by default that is refused: the table would mix different data).
     #[arg(long)]
     pub force: bool,
+    /// Run only these cells (0-based, as `uapa experiment status` numbers them; e.g.
+    /// `10-29,40-49`), preparing only the shared inputs they need; the tables still cover
+    /// every finished cell. Local backend only.
+    #[arg(long, value_name = "LIST")]
+    pub cells: Option<String>,
 }
 
 /// `uapa experiment <action>`.

@@ -1025,6 +1025,58 @@ fn experiment_tables_do_not_depend_on_jobs_or_interruptions() {
     );
 }
 
+/// `uapa experiment --cells`: only the listed cells run (the rest stay pending and the table
+/// has their rows only); a rerun without it finishes the others; a list past the grid's end
+/// is refused, naming the grid's size.
+#[test]
+fn experiment_cells_runs_only_the_listed_cells() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = quick_grid(dir.path());
+    let out = dir.path().join("exp");
+    let base = [
+        "experiment",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let o = run(&[&base[..], &["--cells", "4"]].concat());
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stderr).contains("has 4 cells (0…3)"),
+        "{}",
+        text(&o.stderr)
+    );
+    assert!(!out.join("cells").exists(), "a refused run started cells");
+
+    let o = run(&[&base[..], &["--cells", "1,3"]].concat());
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let finished: Vec<String> = std::fs::read_dir(out.join("cells"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.join("results.json").exists())
+        .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    let mut finished = finished;
+    finished.sort();
+    assert_eq!(
+        finished,
+        [
+            "diff-cpl-reversal_0.2_0.5-s43",
+            "diff-uapa-reversal_0.2_0.5-s43"
+        ],
+        "cells 1 and 3 of [diff-uapa, diff-cpl] × [42, 43]"
+    );
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+
+    let o = run(&base);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert_eq!(text(&o.stderr).matches("already finished").count(), 2);
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 5, "{csv}");
+}
+
 /// Stops the test's Slurm daemons however the test ends.
 struct SlurmGuard(PathBuf);
 

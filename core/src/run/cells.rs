@@ -56,3 +56,71 @@ pub struct CellResult {
     /// Its results.
     pub result: TrainResult,
 }
+
+/// Parses a cell selection such as `10-29,40-49` or `3` (0-based indices, as `uapa
+/// experiment status` numbers them; ranges inclusive) for an experiment of `n` cells;
+/// the indices come back sorted, without repeats. The error says which part is wrong.
+pub fn parse_cell_list(spec: &str, n: usize) -> Result<Vec<usize>, String> {
+    let mut out = std::collections::BTreeSet::new();
+    let index = |s: &str| {
+        s.trim().parse::<usize>().map_err(|_| {
+            format!(
+                "`{}` is not a cell index (expected e.g. `10-29,40-49`)",
+                s.trim()
+            )
+        })
+    };
+    for part in spec.split(',').filter(|p| !p.trim().is_empty()) {
+        let (lo, hi) = match part.split_once('-') {
+            Some((a, b)) => (index(a)?, index(b)?),
+            None => {
+                let i = index(part)?;
+                (i, i)
+            }
+        };
+        if lo > hi {
+            return Err(format!("`{}`: the range runs backwards", part.trim()));
+        }
+        if hi >= n {
+            return Err(format!(
+                "`{}`: cell {hi} does not exist, the experiment has {n} cells (0…{})",
+                part.trim(),
+                n.saturating_sub(1)
+            ));
+        }
+        out.extend(lo..=hi);
+    }
+    if out.is_empty() {
+        return Err(format!(
+            "`{spec}` selects no cell (expected e.g. `10-29,40-49`)"
+        ));
+    }
+    Ok(out.into_iter().collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_cell_list;
+
+    #[test]
+    fn cell_lists_take_indices_and_inclusive_ranges() {
+        assert_eq!(parse_cell_list("3", 5).unwrap(), vec![3]);
+        assert_eq!(
+            parse_cell_list("3-4, 0,1-2,4", 5).unwrap(),
+            vec![0, 1, 2, 3, 4]
+        );
+        assert_eq!(
+            parse_cell_list("10-12,40", 50).unwrap(),
+            vec![10, 11, 12, 40]
+        );
+    }
+
+    #[test]
+    fn bad_cell_lists_say_what_is_wrong() {
+        assert!(parse_cell_list("5", 5).unwrap_err().contains("has 5 cells"));
+        assert!(parse_cell_list("4-2", 5).unwrap_err().contains("backwards"));
+        assert!(parse_cell_list("a-2", 5).unwrap_err().contains("`a`"));
+        assert!(parse_cell_list(" , ", 5).unwrap_err().contains("no cell"));
+        assert!(parse_cell_list("-1", 5).is_err());
+    }
+}

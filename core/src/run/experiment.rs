@@ -178,18 +178,21 @@ pub fn default_jobs() -> usize {
 /// prepared first, one after another, so parallel cells only read them. Every cell is
 /// deterministic, so the tables do not depend on `jobs`. Progress of parallel cells is
 /// reported as lines prefixed by the cell's name. `force` tabulates finished cells whose
-/// inputs changed since they ran (see [`collect`]).
+/// inputs changed since they ran (see [`collect`]). `only` restricts the run to those cell
+/// indices (0-based, [`crate::run::cells::parse_cell_list`]): the shared stage prepares
+/// only what they need, and the tables still cover every finished cell.
 pub fn run_experiment_jobs(
     cfg: &ExperimentConfig,
     dir: &Path,
     jobs: usize,
     force: bool,
+    only: Option<&[usize]>,
     progress: &mut (dyn FnMut(Progress<'_>) + Send),
 ) -> Result<Vec<CellResult>, PipelineError> {
-    if jobs <= 1 {
+    if jobs <= 1 && only.is_none() {
         return run_cells_in_order(cfg, dir, force, progress);
     }
-    let (cells, todo) = prepare_experiment(cfg, dir, progress)?;
+    let (cells, todo) = prepare_experiment(cfg, dir, only, progress)?;
     let shared = dir.join("shared");
     progress(Progress::Phase {
         name: "grid",
@@ -282,20 +285,35 @@ fn write_config(cfg: &ExperimentConfig, dir: &Path) -> Result<(), PipelineError>
     Ok(())
 }
 
-/// Writes `experiment.toml` and prepares the shared inputs of every unfinished cell (one
-/// after another); returns the cells and the indices of the unfinished ones.
+/// Writes `experiment.toml` and prepares the shared inputs of every unfinished cell (of
+/// those in `only`, when given; one after another); returns the cells and the indices of
+/// the unfinished ones to run.
 pub fn prepare_experiment(
     cfg: &ExperimentConfig,
     dir: &Path,
+    only: Option<&[usize]>,
     progress: &mut dyn FnMut(Progress<'_>),
 ) -> Result<(Vec<Cell>, Vec<usize>), PipelineError> {
     write_config(cfg, dir)?;
     let cells = cfg.cells()?;
+    if let Some(&i) = only.and_then(|o| o.iter().find(|&&i| i >= cells.len())) {
+        return Err(PipelineError::Config(format!(
+            "cell {i} does not exist: the experiment has {} cells (0…{})",
+            cells.len(),
+            cells.len().saturating_sub(1)
+        )));
+    }
     let shared = dir.join("shared");
+    let selected = |i: usize| only.is_none_or(|o| o.contains(&i));
     let todo: Vec<usize> = (0..cells.len())
+        .filter(|&i| selected(i))
         .filter(|&i| read_result(&dir.join("cells").join(cells[i].name())).is_none())
         .collect();
-    for (i, c) in cells.iter().enumerate().filter(|(i, _)| !todo.contains(i)) {
+    for (i, c) in cells
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| selected(*i) && !todo.contains(i))
+    {
         progress(Progress::Line(format!(
             "cell {} ({}) already finished",
             i + 1,
