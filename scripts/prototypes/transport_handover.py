@@ -52,8 +52,21 @@ axis's z-component runs 0 -> -0.37 -> -0.79 -> -0.89 over a 20 cm lift (steps 17
 then the "held" test fails and robot0 lets go. Something other than gravity about the
 grasp point turns it (pad contacts off the handle axis, or the fingers' closing motion);
 a next attempt should log the contact points of the pads with the handle.
+Measured on 2026-12-22 (later; contacts logged with MuJoCo's `data.contact` on seed 0,
+steps 100-206): the head-down tilt is the START BIN'S WALL, not the grasp. At rest the
+hammer touches only the bin's base; from the first step of robot0's lift (184) the head's
+far face (local z +0.132) presses on `transport_start_bin_wall0` (contact normal -y, 3-10 N
+growing as the arm rises) and scrapes up it, and the wall's friction holds the head back
+while the handle rises: the handle axis's z-component goes 0 -> -0.07 -> -0.61 over
+steps 182-204, with both pads on the handle at +0.06..+0.08 throughout. Lifting while
+sliding the hammer away from the wall (knob AWAY, metres, during the lift below z 0.97):
+seeds 0-9, horizon 700, T0OFF=0.07: AWAY=0 2 of 10 (seeds 7, 9: the earlier result,
+reproduced), AWAY=0.03 along -u 4 of 10 (0, 2, 3, 4), AWAY=0.03 AWAY_MODE=centre (towards
+the start bin's centre) 4 of 10 (2, 3, 4, 7). Six different seeds succeed in one of the
+three; what fails the others after the lift is not yet looked at.
 Knobs (environment): T0OFF (robot0's grasp offset), ZAT0, LIFT0, TAIL (robot1's grasp, m
-towards the tail), HO (hand-over point of the handle centre), ORI_GAIN, PULL.
+towards the tail), HO (hand-over point of the handle centre), ORI_GAIN, PULL, AWAY,
+AWAY_MODE.
 """
 import math, os, sys, time
 import numpy as np
@@ -134,7 +147,21 @@ class Transport(T0.Transport):
             if e0[2]<1.2: return [0,0,1.0,0,0,0,-1.0]
             goal=np.array([0.0,-0.45,1.2]); return toward(goal-e0,-1.0)
         if held0:
-            if s.low<0.97: return [0,0,0.5,0,0,0,1.0]
+            if s.low<0.97:
+                # AWAY: lift while sliding the hammer this far along -u (away from the
+                # head's end), so the head does not scrape up the start bin's wall
+                away=float(os.environ.get('AWAY','0'))
+                if away>0:
+                    if getattr(s,'lift_from',None) is None:
+                        # AWAY_MODE=centre: towards the start bin's centre (the lid's start
+                        # position) instead of along -u
+                        v=-s.u[:2]
+                        if os.environ.get('AWAY_MODE')=='centre':
+                            v=s.start[:2]-P[:2]; v=v/max(np.linalg.norm(v),1e-6)
+                        s.lift_from=P[:2]+away*v
+                    d=s.lift_from-P[:2]
+                    return [p(d[0]),p(d[1]),0.5,0,0,0,1.0]
+                return [0,0,0.5,0,0,0,1.0]
             err=wrap(tyaw-hyaw,2*math.pi)
             if abs(err)>0.2:
                 a=[0,0,p(1.10-P[2]),0,0,0,1.0]
