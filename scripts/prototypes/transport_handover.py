@@ -63,7 +63,15 @@ sliding the hammer away from the wall (knob AWAY, metres, during the lift below 
 seeds 0-9, horizon 700, T0OFF=0.07: AWAY=0 2 of 10 (seeds 7, 9: the earlier result,
 reproduced), AWAY=0.03 along -u 4 of 10 (0, 2, 3, 4), AWAY=0.03 AWAY_MODE=centre (towards
 the start bin's centre) 4 of 10 (2, 3, 4, 7). Six different seeds succeed in one of the
-three; what fails the others after the lift is not yet looked at.
+three. Failures with AWAY=0.03 (along -u), from the state every 50 steps: seed 5,
+robot1's trash never reaches the trash bin (robot1 idles at (-0.10, 0.56, 1.02) from step
+~100 while robot0 holds the hammer level at the hand-over point from ~325); seed 6, the
+trash is in by step 150 and the hammer at the hand-over by 300, but robot1 never leaves
+its waiting point (-0.01, 0.26, 1.01) for the side pose (its phase stays unset: the
+orientation problem of seed 1 above); seed 8, the hand-over succeeds (robot1 holds it
+from ~400) and robot1 stalls with it at (-0.20, 0.40, 1.18), above the target bin's
+side, never descending. So after the wall fix the remaining failures are robot1's:
+trash, the side pose's reachability, the final drop.
 Knobs (environment): T0OFF (robot0's grasp offset), ZAT0, LIFT0, TAIL (robot1's grasp, m
 towards the tail), HO (hand-over point of the handle centre), ORI_GAIN, PULL, AWAY,
 AWAY_MODE.
