@@ -71,7 +71,14 @@ its waiting point (-0.01, 0.26, 1.01) for the side pose (its phase stays unset: 
 orientation problem of seed 1 above); seed 8, the hand-over succeeds (robot1 holds it
 from ~400) and robot1 stalls with it at (-0.20, 0.40, 1.18), above the target bin's
 side, never descending. So after the wall fix the remaining failures are robot1's:
-trash, the side pose's reachability, the final drop.
+trash, the side pose's reachability, the final drop. Letting go within 6 cm of the bin's
+centre instead of 2 (knob DROP_R=0.06, with AWAY=0.03): 4 of 10 again (0, 3, 4, 8: seed 8's
+stall is passed, seed 2 now misses; seeds 0 and 3 finish later, 639 and 682, the hammer
+landing on a wall first). Over the four variants seven seeds (0, 2, 3, 4, 7, 8, 9) succeed in
+at least one and none in all: the outcome is sensitive to small changes; the next step is
+a per-seed look at robot1's side of the task (and the privileged joint positions the
+earlier note asks for).
+Knobs added: DROP_R.
 Knobs (environment): T0OFF (robot0's grasp offset), ZAT0, LIFT0, TAIL (robot1's grasp, m
 towards the tail), HO (hand-over point of the handle centre), ORI_GAIN, PULL, AWAY,
 AWAY_MODE.
@@ -222,7 +229,8 @@ class Transport(T0.Transport):
             # carry: keep the hammer above the walls until over the target bin, then let go
             goal=np.array([TB[0],TB[1],1.0]); d=goal-P
             lowest=P[2]-0.13*abs(uz_of(o))-0.02
-            if np.hypot(d[0],d[1])<0.02: 
+            # DROP_R: let go within this xy distance of the bin's centre (m)
+            if np.hypot(d[0],d[1])<float(os.environ.get('DROP_R','0.02')):
                 s.phase1='drop'; return [0,0,0,*rot,-1.0]
             if lowest<1.0: a=[0,0,1.0,*rot,1.0]; return a
             return [p(d[0]),p(d[1]),p(d[2]),*rot,1.0]
