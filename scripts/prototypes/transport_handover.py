@@ -78,7 +78,15 @@ landing on a wall first). Over the four variants seven seeds (0, 2, 3, 4, 7, 8, 
 at least one and none in all: the outcome is sensitive to small changes; the next step is
 a per-seed look at robot1's side of the task (and the privileged joint positions the
 earlier note asks for).
-Knobs added: DROP_R.
+Waiting point reached within 8 cm instead of 2 (knob WAIT_TOL=0.08, with AWAY=0.03): 4 of
+10 (0, 2, 3, 4). On seed 6 robot1 now leaves the waiting point, takes the hammer (step
+~350), carries it to the target bin and lets go at (-0.20, 0.44), but the hammer comes to
+rest leaning on the bin's wall (z 0.97, handle axis (0.86, 0.07, -0.5): along x), never
+touching the base. The hammers that land are carried along y (axis ~(0.35, -0.93)), like
+the start bin's hammer lies: the bins look longer in y than the hammer, shorter in x, so
+robot1 should turn the hammer's axis to the bin's long side before letting go (a yaw of its
+wrist; the side grasp's vertical pivot lets the hammer swing about it as well).
+Knobs added: DROP_R, WAIT_TOL.
 Knobs (environment): T0OFF (robot0's grasp offset), ZAT0, LIFT0, TAIL (robot1's grasp, m
 towards the tail), HO (hand-over point of the handle centre), ORI_GAIN, PULL, AWAY,
 AWAY_MODE.
@@ -197,7 +205,9 @@ class Transport(T0.Transport):
             W=HANDOVER+np.array([0,0.22,0.0])
             rot,rerr=ori_cmd(q1,qmat(s.q1_0))
             a=toward(W-e1,-1.0); a[3:6]=rot
-            if rerr<0.15 and np.linalg.norm(W-e1)<0.02: s.phase1='side'
+            # WAIT_TOL: how near the waiting point counts as there (m); on some seeds the
+            # reset orientation cannot reach it (seeds 1, 6)
+            if rerr<0.15 and np.linalg.norm(W-e1)<float(os.environ.get('WAIT_TOL','0.02')): s.phase1='side'
             return a
         if not hasattr(s,'sign1'):
             Rt=side_target(q1); s.sign1=1 if Rt[2,1]>0 else -1
