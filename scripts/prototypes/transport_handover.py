@@ -82,11 +82,18 @@ Waiting point reached within 8 cm instead of 2 (knob WAIT_TOL=0.08, with AWAY=0.
 10 (0, 2, 3, 4). On seed 6 robot1 now leaves the waiting point, takes the hammer (step
 ~350), carries it to the target bin and lets go at (-0.20, 0.44), but the hammer comes to
 rest leaning on the bin's wall (z 0.97, handle axis (0.86, 0.07, -0.5): along x), never
-touching the base. The hammers that land are carried along y (axis ~(0.35, -0.93)), like
-the start bin's hammer lies: the bins look longer in y than the hammer, shorter in x, so
-robot1 should turn the hammer's axis to the bin's long side before letting go (a yaw of its
-wrist; the side grasp's vertical pivot lets the hammer swing about it as well).
-Knobs added: DROP_R, WAIT_TOL.
+touching the base. (The target bin is square, inner 0.29 x 0.29 m, base at z 0.806, walls
+to 0.951, from the model's geoms; the hammer, 0.23 m tail to head face, fits either way.)
+That was not it: the hammer on seed 6 rested on robot1's own lower finger, which in the
+side grasp stays under the handle when the fingers open. Opening for 10 steps and then
+backing the hand out 12 cm along its approach axis (knob RETREAT=1) with WAIT_TOL=0.08
+and AWAY=0.03: 6 of 10 (0, 1, 2, 3, 4, 6; steps 426-477), the best so far; seeds 10-19:
+4 of 10 (11, 15, 17, 18; steps 395-456), so 10 of 20 in all:
+
+    RETREAT=1 WAIT_TOL=0.08 AWAY=0.03 T0OFF=0.07 .deps/venv-manip/bin/python \
+        scripts/prototypes/transport_handover.py 0,1,2,3,4,5,6,7,8,9 700
+
+Knobs added: DROP_R, WAIT_TOL, RETREAT.
 Knobs (environment): T0OFF (robot0's grasp offset), ZAT0, LIFT0, TAIL (robot1's grasp, m
 towards the tail), HO (hand-over point of the handle centre), ORI_GAIN, PULL, AWAY,
 AWAY_MODE.
@@ -244,7 +251,15 @@ class Transport(T0.Transport):
                 s.phase1='drop'; return [0,0,0,*rot,-1.0]
             if lowest<1.0: a=[0,0,1.0,*rot,1.0]; return a
             return [p(d[0]),p(d[1]),p(d[2]),*rot,1.0]
-        if ph=='drop': return [0,0,0,0,0,0,-1.0]
+        if ph=='drop':
+            # RETREAT=1: open for 10 steps, then back the hand out along its approach axis:
+            # in the side grasp the lower finger stays under the handle when the fingers
+            # open, and the hammer rests on it (seed 6)
+            s.ndrop=getattr(s,'ndrop',0)+1
+            if os.environ.get('RETREAT')=='1' and s.ndrop>10:
+                if not hasattr(s,'back'): s.back=e1-0.12*az
+                a=toward(s.back-e1,-1.0); return a
+            return [0,0,0,0,0,0,-1.0]
         return [0]*7
 def g0_closed(o): return (o[48]-o[49])<0.06
 
