@@ -93,7 +93,10 @@ and AWAY=0.03: 6 of 10 (0, 1, 2, 3, 4, 6; steps 426-477), the best so far; seeds
     RETREAT=1 WAIT_TOL=0.08 AWAY=0.03 T0OFF=0.07 .deps/venv-manip/bin/python \
         scripts/prototypes/transport_handover.py 0,1,2,3,4,5,6,7,8,9 700
 
-Knobs added: DROP_R, WAIT_TOL, RETREAT.
+Sliding only when the head's face is within 2 cm of a start-bin wall (knob AWAY_IF=0.02;
+re-tested every lift step until a slide starts), all else as above: 5 of 10 (0, 2, 3, 4, 7):
+seed 7 comes back, 1 and 6 are lost; not better than sliding always.
+Knobs added: DROP_R, WAIT_TOL, RETREAT, AWAY_IF.
 Knobs (environment): T0OFF (robot0's grasp offset), ZAT0, LIFT0, TAIL (robot1's grasp, m
 towards the tail), HO (hand-over point of the handle centre), ORI_GAIN, PULL, AWAY,
 AWAY_MODE.
@@ -181,6 +184,12 @@ class Transport(T0.Transport):
                 # AWAY: lift while sliding the hammer this far along -u (away from the
                 # head's end), so the head does not scrape up the start bin's wall
                 away=float(os.environ.get('AWAY','0'))
+                # AWAY_IF: slide only when the head's face is within this distance (m) of a
+                # wall of the start bin (inner half-width 0.145 about the lid's start)
+                if os.environ.get('AWAY_IF') and getattr(s,'lift_from',None) is None:
+                    hf=P[:2]+0.132*s.u[:2]; c=s.start[:2]
+                    margin=min(0.145-abs(hf[0]-c[0]),0.145-abs(hf[1]-c[1]))
+                    if margin>float(os.environ['AWAY_IF']): away=0
                 if away>0:
                     if getattr(s,'lift_from',None) is None:
                         # AWAY_MODE=centre: towards the start bin's centre (the lid's start
