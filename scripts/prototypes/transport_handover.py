@@ -96,7 +96,18 @@ and AWAY=0.03: 6 of 10 (0, 1, 2, 3, 4, 6; steps 426-477), the best so far; seeds
 Sliding only when the head's face is within 2 cm of a start-bin wall (knob AWAY_IF=0.02;
 re-tested every lift step until a slide starts), all else as above: 5 of 10 (0, 2, 3, 4, 7):
 seed 7 comes back, 1 and 6 are lost; not better than sliding always.
-Knobs added: DROP_R, WAIT_TOL, RETREAT, AWAY_IF.
+robot1 stalls at its reach short of the bin's centre on seeds 8 and 9 (seed 9: hammer at
+(-0.135, 0.374, 1.045), 10 cm from the centre, for 300 steps). Letting go within 10 cm
+always (DROP_R=0.10): 5 of 10 (0, 2, 3, 4, 8; 1 and 6 now drop too early). Letting go
+within 10 cm only once 20 steps brought the hammer < 3 mm nearer (knob STALL=0.10, DROP_R
+default): **7 of 10** (0, 1, 2, 3, 4, 6, 8), the best so far:
+
+    STALL=0.10 RETREAT=1 WAIT_TOL=0.08 AWAY=0.03 T0OFF=0.07 .deps/venv-manip/bin/python \
+        scripts/prototypes/transport_handover.py 0,1,2,3,4,5,6,7,8,9 700
+
+Seeds 10-19 with it: 7 of 10 (11, 12, 13, 15, 17, 18, 19; steps 395-622): 14 of 20 in all.
+Still failing: 5, 7, 9, 10, 14, 16.
+Knobs added: DROP_R, WAIT_TOL, RETREAT, AWAY_IF, STALL.
 Knobs (environment): T0OFF (robot0's grasp offset), ZAT0, LIFT0, TAIL (robot1's grasp, m
 towards the tail), HO (hand-over point of the handle centre), ORI_GAIN, PULL, AWAY,
 AWAY_MODE.
@@ -255,8 +266,13 @@ class Transport(T0.Transport):
             # carry: keep the hammer above the walls until over the target bin, then let go
             goal=np.array([TB[0],TB[1],1.0]); d=goal-P
             lowest=P[2]-0.13*abs(uz_of(o))-0.02
-            # DROP_R: let go within this xy distance of the bin's centre (m)
-            if np.hypot(d[0],d[1])<float(os.environ.get('DROP_R','0.02')):
+            # DROP_R: let go within this xy distance of the bin's centre (m); STALL (m): also
+            # let go within it when the last 20 steps brought the hammer < 3 mm nearer
+            # (robot1 at its reach, seeds 8, 9)
+            dist=float(np.hypot(d[0],d[1]))
+            s.hist=(getattr(s,'hist',[])+[dist])[-21:]
+            stalled=len(s.hist)==21 and s.hist[0]-dist<0.003 and lowest>=1.0
+            if dist<float(os.environ.get('DROP_R','0.02')) or (stalled and dist<float(os.environ.get('STALL','0'))):
                 s.phase1='drop'; return [0,0,0,*rot,-1.0]
             if lowest<1.0: a=[0,0,1.0,*rot,1.0]; return a
             return [p(d[0]),p(d[1]),p(d[2]),*rot,1.0]
