@@ -190,13 +190,13 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
     };
     uapa_core::policy::backend::Backend::from_env()?.device()?;
     let cfg = ExperimentConfig::from_file(config)?;
-    let only = match a.cells.as_deref() {
-        Some(spec) => Some(
-            uapa_core::run::cells::parse_cell_list(spec, cfg.cells()?.len())
-                .map_err(|e| anyhow!("--cells: {e}"))?,
-        ),
-        None => None,
-    };
+    let only = a
+        .cells
+        .as_deref()
+        .map(|spec| {
+            uapa_core::run::cells::parse_cell_list(spec).map_err(|e| anyhow!("--cells: {e}"))
+        })
+        .transpose()?;
     let bars = Bars::new();
     if a.backend == "slurm" {
         if only.is_some() {

@@ -1047,7 +1047,7 @@ fn experiment_cells_runs_only_the_listed_cells() {
         "{}",
         text(&o.stderr)
     );
-    assert!(!out.join("cells").exists(), "a refused run started cells");
+    assert!(!out.exists(), "a refused run wrote {}", out.display());
 
     let o = run(&[&base[..], &["--cells", "1,3"]].concat());
     assert!(o.status.success(), "{}", text(&o.stderr));

@@ -1,6 +1,8 @@
 //! The cells of an experiment grid: one (method, variant, noise, seed) and its config, and a
 //! finished cell's results. Used by [`super::experiment`] and [`super::tables`].
 
+use std::ops::RangeInclusive;
+
 use crate::align::method::Method;
 use crate::run::pipeline::{TrainConfig, TrainResult};
 
@@ -58,10 +60,11 @@ pub struct CellResult {
 }
 
 /// Parses a cell selection such as `10-29,40-49` or `3` (0-based indices, as `uapa
-/// experiment status` numbers them; ranges inclusive) for an experiment of `n` cells;
-/// the indices come back sorted, without repeats. The error says which part is wrong.
-pub fn parse_cell_list(spec: &str, n: usize) -> Result<Vec<usize>, String> {
-    let mut out = std::collections::BTreeSet::new();
+/// experiment status` numbers them) into inclusive ranges, in the order given. The error
+/// says which part is wrong. Whether the cells exist is checked where the grid is known
+/// ([`crate::run::experiment::prepare_experiment`]); ranges are never expanded, so a huge
+/// one costs nothing before that check refuses it.
+pub fn parse_cell_list(spec: &str) -> Result<Vec<RangeInclusive<usize>>, String> {
     let index = |s: &str| {
         s.trim().parse::<usize>().map_err(|_| {
             format!(
@@ -70,6 +73,7 @@ pub fn parse_cell_list(spec: &str, n: usize) -> Result<Vec<usize>, String> {
             )
         })
     };
+    let mut out = Vec::new();
     for part in spec.split(',').filter(|p| !p.trim().is_empty()) {
         let (lo, hi) = match part.split_once('-') {
             Some((a, b)) => (index(a)?, index(b)?),
@@ -81,21 +85,14 @@ pub fn parse_cell_list(spec: &str, n: usize) -> Result<Vec<usize>, String> {
         if lo > hi {
             return Err(format!("`{}`: the range runs backwards", part.trim()));
         }
-        if hi >= n {
-            return Err(format!(
-                "`{}`: cell {hi} does not exist, the experiment has {n} cells (0…{})",
-                part.trim(),
-                n.saturating_sub(1)
-            ));
-        }
-        out.extend(lo..=hi);
+        out.push(lo..=hi);
     }
     if out.is_empty() {
         return Err(format!(
             "`{spec}` selects no cell (expected e.g. `10-29,40-49`)"
         ));
     }
-    Ok(out.into_iter().collect())
+    Ok(out)
 }
 
 #[cfg(test)]
@@ -104,23 +101,24 @@ mod tests {
 
     #[test]
     fn cell_lists_take_indices_and_inclusive_ranges() {
-        assert_eq!(parse_cell_list("3", 5).unwrap(), vec![3]);
+        assert_eq!(parse_cell_list("3").unwrap(), vec![3..=3]);
         assert_eq!(
-            parse_cell_list("3-4, 0,1-2,4", 5).unwrap(),
-            vec![0, 1, 2, 3, 4]
+            parse_cell_list("3-4, 0,1-2,4").unwrap(),
+            vec![3..=4, 0..=0, 1..=2, 4..=4]
         );
+        assert_eq!(parse_cell_list("10-12,40").unwrap(), vec![10..=12, 40..=40]);
+        // Not expanded: the grid's size is checked later, at no cost here.
         assert_eq!(
-            parse_cell_list("10-12,40", 50).unwrap(),
-            vec![10, 11, 12, 40]
+            parse_cell_list("0-18446744073709551615").unwrap(),
+            vec![0..=usize::MAX]
         );
     }
 
     #[test]
     fn bad_cell_lists_say_what_is_wrong() {
-        assert!(parse_cell_list("5", 5).unwrap_err().contains("has 5 cells"));
-        assert!(parse_cell_list("4-2", 5).unwrap_err().contains("backwards"));
-        assert!(parse_cell_list("a-2", 5).unwrap_err().contains("`a`"));
-        assert!(parse_cell_list(" , ", 5).unwrap_err().contains("no cell"));
-        assert!(parse_cell_list("-1", 5).is_err());
+        assert!(parse_cell_list("4-2").unwrap_err().contains("backwards"));
+        assert!(parse_cell_list("a-2").unwrap_err().contains("`a`"));
+        assert!(parse_cell_list(" , ").unwrap_err().contains("no cell"));
+        assert!(parse_cell_list("-1").is_err());
     }
 }

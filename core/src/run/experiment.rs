@@ -178,15 +178,15 @@ pub fn default_jobs() -> usize {
 /// prepared first, one after another, so parallel cells only read them. Every cell is
 /// deterministic, so the tables do not depend on `jobs`. Progress of parallel cells is
 /// reported as lines prefixed by the cell's name. `force` tabulates finished cells whose
-/// inputs changed since they ran (see [`collect`]). `only` restricts the run to those cell
-/// indices (0-based, [`crate::run::cells::parse_cell_list`]): the shared stage prepares
+/// inputs changed since they ran (see [`collect`]). `only` restricts the run to the cells in
+/// those index ranges (0-based, [`crate::run::cells::parse_cell_list`]): the shared stage prepares
 /// only what they need, and the tables still cover every finished cell.
 pub fn run_experiment_jobs(
     cfg: &ExperimentConfig,
     dir: &Path,
     jobs: usize,
     force: bool,
-    only: Option<&[usize]>,
+    only: Option<&[std::ops::RangeInclusive<usize>]>,
     progress: &mut (dyn FnMut(Progress<'_>) + Send),
 ) -> Result<Vec<CellResult>, PipelineError> {
     if jobs <= 1 && only.is_none() {
@@ -291,20 +291,16 @@ fn write_config(cfg: &ExperimentConfig, dir: &Path) -> Result<(), PipelineError>
 pub fn prepare_experiment(
     cfg: &ExperimentConfig,
     dir: &Path,
-    only: Option<&[usize]>,
+    only: Option<&[std::ops::RangeInclusive<usize>]>,
     progress: &mut dyn FnMut(Progress<'_>),
 ) -> Result<(Vec<Cell>, Vec<usize>), PipelineError> {
-    write_config(cfg, dir)?;
     let cells = cfg.cells()?;
-    if let Some(&i) = only.and_then(|o| o.iter().find(|&&i| i >= cells.len())) {
-        return Err(PipelineError::Config(format!(
-            "cell {i} does not exist: the experiment has {} cells (0…{})",
-            cells.len(),
-            cells.len().saturating_sub(1)
-        )));
+    if let Some(r) = only.and_then(|o| o.iter().find(|r| *r.end() >= cells.len())) {
+        return Err(no_such_cell(*r.end(), cells.len()));
     }
+    write_config(cfg, dir)?;
     let shared = dir.join("shared");
-    let selected = |i: usize| only.is_none_or(|o| o.contains(&i));
+    let selected = |i: usize| only.is_none_or(|o| o.iter().any(|r| r.contains(&i)));
     let todo: Vec<usize> = (0..cells.len())
         .filter(|&i| selected(i))
         .filter(|&i| read_result(&dir.join("cells").join(cells[i].name())).is_none())
@@ -342,18 +338,22 @@ pub fn run_cell(
 ) -> Result<TrainResult, PipelineError> {
     let cfg = read_config(dir)?;
     let cells = cfg.cells()?;
-    let cell = cells.get(index).ok_or_else(|| {
-        PipelineError::Config(format!(
-            "cell {index} does not exist: the experiment has {} cells (0…{})",
-            cells.len(),
-            cells.len().saturating_sub(1)
-        ))
-    })?;
+    let cell = cells
+        .get(index)
+        .ok_or_else(|| no_such_cell(index, cells.len()))?;
     let cdir = dir.join("cells").join(cell.name());
     if let Some(r) = read_result(&cdir) {
         return Ok(r);
     }
     train(&cell.config, &cdir, &dir.join("shared"), progress)
+}
+
+/// The error for cell index `index` of an experiment with `n` cells.
+fn no_such_cell(index: usize, n: usize) -> PipelineError {
+    PipelineError::Config(format!(
+        "cell {index} does not exist: the experiment has {n} cells (0…{})",
+        n.saturating_sub(1)
+    ))
 }
 
 /// The state of one cell.
