@@ -379,3 +379,87 @@ fn sharded_ddim_sampling_is_sample_ddim() {
         }
     }
 }
+
+/// The decoder split by heads and columns (`policy::tensor_parallel`, issue 22) computes
+/// burn's `TransformerDecoder::forward` bit for bit, pre- and post-norm, with either softmax,
+/// for part counts that split heads and columns unevenly (3 heads, 50 feed-forward columns).
+#[test]
+fn split_decoder_is_burns_decoder() {
+    use burn::nn::attention::generate_autoregressive_mask;
+    use burn::nn::transformer::{TransformerDecoderConfig, TransformerDecoderInput};
+    use uapa_core::policy::layers::init_seeded;
+    use uapa_core::policy::tensor_parallel::{decoder_forward, DecoderMasks};
+    use uapa_core::policy::transformer::memory_mask;
+    let device = Device::flex();
+    for (norm_first, quiet) in [(true, false), (false, false), (true, true)] {
+        let decoder = init_seeded(&device, 3, || {
+            TransformerDecoderConfig::new(24, 50, 3, 2)
+                .with_dropout(0.0)
+                .with_norm_first(norm_first)
+                .with_quiet_softmax(quiet)
+                .init(&device)
+        });
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let (b, t, s) = (2, 5, 3);
+        let x = normal(&mut rng, [b, t, 24], &device);
+        let memory = normal(&mut rng, [b, s, 24], &device);
+        let causal = generate_autoregressive_mask(b, t, &device);
+        let mask = memory_mask(b, t, s - 1, &device);
+        let want = values(
+            decoder.forward(
+                TransformerDecoderInput::new(x.clone(), memory.clone())
+                    .target_mask_attn(causal.clone())
+                    .memory_mask_attn(mask.clone()),
+            ),
+        );
+        let masks = DecoderMasks {
+            target: Some(&causal),
+            memory: Some(&mask),
+        };
+        for parts in [1, 2, 3, 4] {
+            let got = decoder_forward(&decoder, x.clone(), memory.clone(), masks, parts);
+            assert_eq!(
+                values(got),
+                want,
+                "{parts} parts, norm_first {norm_first}, quiet {quiet}"
+            );
+        }
+    }
+}
+
+/// With fewer rows than shards the sampler splits each transformer call over the threads
+/// left; the chunks stay `sample_ddim`'s, at the benchmarks' transformer size too (width 256,
+/// 4 heads, feed-forward 1024: the products `sample_tf_b1` times).
+#[test]
+fn sampling_with_split_transformer_calls_is_sample_ddim() {
+    use uapa_core::policy::diffusion::sample_ddim_sharded;
+    let device = Device::flex();
+    let s = Schedule::squared_cosine(100);
+    for cfg in [
+        EpsTransformerConfig::new(6, 8, 17, 2)
+            .with_width(256)
+            .with_heads(4)
+            .with_layers(2)
+            .with_ff(1024),
+        EpsTransformerConfig::new(3, 4, 5, 2)
+            .with_width(24)
+            .with_heads(3)
+            .with_layers(1)
+            .with_ff(50),
+    ] {
+        let model = EpsNetConfig::Transformer(cfg.clone()).init_seeded(&device, 5);
+        for b in [1, 2, 3] {
+            let cond = normal(
+                &mut ChaCha8Rng::seed_from_u64(1),
+                [b, 2, cfg.obs_dim],
+                &device,
+            );
+            let shape = (cfg.horizon, cfg.act_dim);
+            let want = values(sample_ddim(&model, &s, cond.clone(), shape, 4, 9));
+            for shards in [2, 3, 4, 7] {
+                let got = sample_ddim_sharded(&model, &s, cond.clone(), shape, 4, 9, shards);
+                assert_eq!(values(got), want, "batch {b}, {shards} shards");
+            }
+        }
+    }
+}

@@ -119,7 +119,7 @@ pub fn ddpm_grads(
 ///
 /// Shapes: `x` `[B, H, A]`, `cond` `[B, To, O]` → `[B, H, A]`.
 fn clipped_x0(
-    model: &impl EpsModel,
+    model: &(impl EpsModel + ?Sized),
     s: &Schedule,
     x: Tensor<3>,
     t: usize,
@@ -138,10 +138,14 @@ fn start_noise(cond: &Tensor<3>, shape: (usize, usize), seed: u64) -> (ChaCha8Rn
     (rng, x)
 }
 
-/// [`sample_ddim`] with the batch split into `shards` shards of rows, each on its own
-/// thread. The starting noise of all rows is drawn first, as `sample_ddim` draws it, and DDIM
-/// (η = 0) treats every row on its own, so the chunks are `sample_ddim`'s (tested to be
-/// identical in `core/tests/diffusion.rs`) whatever the shard count.
+/// [`sample_ddim`] with its work split over `shards` threads: the batch into at most
+/// `shards` shards of rows, each on its own thread, and when there are fewer rows than
+/// threads (a policy acting in one environment) each shard's network calls split further
+/// over the threads left ([`EpsModel::split`]: the transformer's decoder by heads and
+/// columns, built once per call). The starting noise of all rows is drawn first, as `sample_ddim` draws it, DDIM
+/// (η = 0) treats every row on its own, and a split network call computes the same numbers,
+/// so the result is `sample_ddim`'s (tested to be identical in `core/tests/diffusion.rs`)
+/// whatever the shard count.
 ///
 /// Shapes: `cond` `[B, To, O]` → `[B, H, A]`.
 pub fn sample_ddim_sharded(
@@ -154,22 +158,32 @@ pub fn sample_ddim_sharded(
     shards: usize,
 ) -> Tensor<3> {
     let [b, _, _] = cond.dims();
-    if shards.min(b) <= 1 {
-        return sample_ddim(model, s, cond, shape, steps, seed);
+    let rows = shards.min(b).max(1);
+    let split = (shards / rows > 1)
+        .then(|| model.split(shards / rows))
+        .flatten();
+    if rows == 1 {
+        return match &split {
+            Some(m) => super::shard::in_pool(|| sample_ddim(&**m, s, cond, shape, steps, seed)),
+            None => sample_ddim(model, s, cond, shape, steps, seed),
+        };
     }
     let (_, x) = start_noise(&cond, shape, seed);
     let ts = s.ddim_timesteps(steps);
-    let jobs: Vec<_> = super::shard::shard_ranges(b, shards)
+    let jobs: Vec<_> = super::shard::shard_ranges(b, rows)
         .into_iter()
         .map(|r| (x.clone().slice(r.clone()), cond.clone().slice(r)))
         .collect();
-    let parts = super::shard::on_threads(jobs, |(x, cond)| ddim_chain(model, s, &ts, x, cond));
-    Tensor::cat(parts, 0)
+    let chunks = super::shard::on_threads(jobs, |(x, cond)| match &split {
+        Some(m) => ddim_chain(&**m, s, &ts, x, cond),
+        None => ddim_chain(model, s, &ts, x, cond),
+    });
+    Tensor::cat(chunks, 0)
 }
 
 /// The DDIM updates of [`sample_ddim`] from the noise `x` over steps `ts`.
 fn ddim_chain(
-    model: &impl EpsModel,
+    model: &(impl EpsModel + ?Sized),
     s: &Schedule,
     ts: &[usize],
     mut x: Tensor<3>,
@@ -214,7 +228,7 @@ pub fn sample_ddpm(
 ///
 /// Shapes: `cond` `[B, To, O]` → `[B, H, A]`.
 pub fn sample_ddim(
-    model: &impl EpsModel,
+    model: &(impl EpsModel + ?Sized),
     s: &Schedule,
     cond: Tensor<3>,
     shape: (usize, usize),

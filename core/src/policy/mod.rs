@@ -14,6 +14,7 @@
 //! | [`bc`] | the resumable BC trainer and the trained diffusion policy |
 //! | [`gmm`] | the Gaussian-mixture policy (BET baselines) |
 //! | [`eval`] | the chunk-policy trait, evaluation and recorded rollouts |
+//! | [`shard`], [`tensor_parallel`] | a step's or a sampling call's work on every core: batch shards, a decoder split by heads and columns |
 //!
 //! May import: [`crate::data`], [`crate::io`], [`crate::diagnostics`] and [`crate::envs`]
 //! (evaluation runs policies in them).
@@ -32,6 +33,7 @@ pub mod net;
 pub mod schedule;
 pub mod segments;
 pub mod shard;
+pub mod tensor_parallel;
 pub mod transformer;
 pub mod windows;
 

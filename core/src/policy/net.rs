@@ -7,12 +7,21 @@ use serde::{Deserialize, Serialize};
 
 use super::layers::init_seeded;
 use super::mlp::{EpsMlp, EpsMlpConfig};
-use super::transformer::{EpsTransformer, EpsTransformerConfig};
+use super::transformer::{EpsTransformer, EpsTransformerConfig, SplitTransformer};
 
 /// Anything that predicts the noise of a noisy action chunk.
 pub trait EpsModel {
     /// Shapes: `noisy` `[B, H, A]`, `t` B diffusion steps, `cond` `[B, To, O]` → `[B, H, A]`.
     fn predict(&self, noisy: Tensor<3>, t: &[usize], cond: Tensor<3>) -> Tensor<3>;
+
+    /// This model for inference with each call's work split into `parts` parts on threads,
+    /// where the network can split one call (the transformer's decoder, by heads and
+    /// columns); its predictions are this model's. `None` (the default) where it cannot. It
+    /// may copy weights: build it once for many calls.
+    fn split(&self, parts: usize) -> Option<Box<dyn EpsModel + Sync + '_>> {
+        let _ = parts;
+        None
+    }
 }
 
 impl EpsModel for EpsMlp {
@@ -22,6 +31,16 @@ impl EpsModel for EpsMlp {
 }
 
 impl EpsModel for EpsTransformer {
+    fn predict(&self, noisy: Tensor<3>, t: &[usize], cond: Tensor<3>) -> Tensor<3> {
+        self.forward(noisy, t, cond)
+    }
+
+    fn split(&self, parts: usize) -> Option<Box<dyn EpsModel + Sync + '_>> {
+        Some(Box::new(EpsTransformer::split(self, parts)))
+    }
+}
+
+impl EpsModel for SplitTransformer<'_> {
     fn predict(&self, noisy: Tensor<3>, t: &[usize], cond: Tensor<3>) -> Tensor<3> {
         self.forward(noisy, t, cond)
     }
@@ -67,6 +86,13 @@ impl EpsModel for EpsNet {
         match self {
             EpsNet::Mlp(m) => m.forward(noisy, t, cond),
             EpsNet::Transformer(m) => m.forward(noisy, t, cond),
+        }
+    }
+
+    fn split(&self, parts: usize) -> Option<Box<dyn EpsModel + Sync + '_>> {
+        match self {
+            EpsNet::Mlp(_) => None,
+            EpsNet::Transformer(m) => EpsModel::split(m, parts),
         }
     }
 }

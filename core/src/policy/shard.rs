@@ -38,6 +38,18 @@ pub fn on_threads<T: Send, R: Send>(items: Vec<T>, job: impl Fn(T) -> R + Sync) 
     items.into_par_iter().with_max_len(1).map(&job).collect()
 }
 
+/// `job` run on a thread of rayon's global pool, the caller waiting for it. Work that splits
+/// itself many times over (a split network call joins its parts some 50 times per forward)
+/// should start inside the pool: a join there runs one part on the current worker and lets
+/// the other workers steal the rest, where a join from outside the pool hands every part
+/// over and wakes the caller afterwards (measured: the split `sample_tf_b1` is slower than
+/// the unsplit one when called from outside).
+pub fn in_pool<R: Send>(job: impl FnOnce() -> R + Send) -> R {
+    let mut out = None;
+    rayon::scope(|_| out = Some(job()));
+    out.expect("the scope ran its body")
+}
+
 /// Shards for sampling on the chosen backend: the machine's available parallelism on the
 /// CPU backend (`flex`), where DDIM treats every row on its own and sharded chunks are
 /// bit-for-bit the unsharded ones (tested), so the count cannot change a result; 1 on the

@@ -24,6 +24,7 @@ use burn::nn::{Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::tensor::{Bool, Device, Tensor, TensorData};
 
 use super::layers::step_embedding;
+use super::tensor_parallel::{DecoderMasks, SplitDecoder, SplitLinear};
 
 /// Settings of [`EpsTransformer`].
 #[derive(Config, Debug, PartialEq)]
@@ -110,6 +111,39 @@ impl EpsTransformer {
     ///
     /// Shapes: `noisy` `[B, H, A]`, `t` B diffusion steps, `cond` `[B, To, O]` → `[B, H, A]`.
     pub fn forward(&self, noisy: Tensor<3>, t: &[usize], cond: Tensor<3>) -> Tensor<3> {
+        let mlp = |m: Tensor<3>| self.cond_out.forward(mish(self.cond_in.forward(m)));
+        self.forward_with(noisy, t, cond, mlp, |x, memory, causal, mask| {
+            let input = TransformerDecoderInput::new(x, memory)
+                .target_mask_attn(causal)
+                .memory_mask_attn(mask);
+            self.decoder.forward(input)
+        })
+    }
+
+    /// This network for inference with the decoder's work split into `parts` parts on
+    /// threads ([`super::tensor_parallel`]): the same numbers, bit for bit on flex, in less
+    /// wall time when the batch is too small to shard by rows. It copies the decoder's
+    /// weights: build it once for many forwards (a sampler: once per call). Not for training.
+    pub fn split(&self, parts: usize) -> SplitTransformer<'_> {
+        SplitTransformer {
+            net: self,
+            cond_in: SplitLinear::new(&self.cond_in, parts),
+            cond_out: SplitLinear::new(&self.cond_out, parts),
+            decoder: SplitDecoder::new(&self.decoder, parts),
+        }
+    }
+
+    /// The embeddings, the memory's MLP `mlp` (`[B, 1 + To, d]` → same), `decoder(tokens
+    /// [B, H, d], memory [B, 1 + To, d], causal mask [B, H, H], memory mask [B, H, 1 + To])`,
+    /// then the final norm and head.
+    fn forward_with(
+        &self,
+        noisy: Tensor<3>,
+        t: &[usize],
+        cond: Tensor<3>,
+        mlp: impl FnOnce(Tensor<3>) -> Tensor<3>,
+        decoder: impl FnOnce(Tensor<3>, Tensor<3>, Tensor<3, Bool>, Tensor<3, Bool>) -> Tensor<3>,
+    ) -> Tensor<3> {
         let [b, h, _] = noisy.dims();
         let [_, to, _] = cond.dims();
         let device = noisy.device();
@@ -119,12 +153,35 @@ impl EpsTransformer {
         // [B, 1 + To, d]: step token, then observation tokens.
         let step = step_embedding(t, d, &device).reshape([b, 1, d]);
         let memory = Tensor::cat(vec![step, self.obs_emb.forward(cond)], 1) + self.cond_pos.val();
-        let memory = self.cond_out.forward(mish(self.cond_in.forward(memory)));
+        let memory = mlp(memory);
         let causal = burn::nn::attention::generate_autoregressive_mask(b, h, &device);
-        let input = TransformerDecoderInput::new(x, memory)
-            .target_mask_attn(causal)
-            .memory_mask_attn(memory_mask(b, h, to, &device));
-        let y = self.decoder.forward(input);
+        let y = decoder(x, memory, causal, memory_mask(b, h, to, &device));
         self.head.forward(self.norm.forward(y))
+    }
+}
+
+/// An [`EpsTransformer`] whose decoder runs split over threads ([`EpsTransformer::split`]).
+pub struct SplitTransformer<'a> {
+    net: &'a EpsTransformer,
+    /// The memory's MLP, by columns.
+    cond_in: SplitLinear,
+    cond_out: SplitLinear,
+    decoder: SplitDecoder<'a>,
+}
+
+impl SplitTransformer<'_> {
+    /// [`EpsTransformer::forward`], split.
+    ///
+    /// Shapes: `noisy` `[B, H, A]`, `t` B diffusion steps, `cond` `[B, To, O]` → `[B, H, A]`.
+    pub fn forward(&self, noisy: Tensor<3>, t: &[usize], cond: Tensor<3>) -> Tensor<3> {
+        let mlp = |m: Tensor<3>| self.cond_out.forward(&self.cond_in.forward_then(&m, mish));
+        self.net
+            .forward_with(noisy, t, cond, mlp, |x, memory, causal, mask| {
+                let masks = DecoderMasks {
+                    target: Some(&causal),
+                    memory: Some(&mask),
+                };
+                self.decoder.forward(x, memory, masks)
+            })
     }
 }
