@@ -39,11 +39,11 @@ pub fn on_threads<T: Send, R: Send>(items: Vec<T>, job: impl Fn(T) -> R + Sync) 
 }
 
 /// `job` run on a thread of rayon's global pool, the caller waiting for it. Work that splits
-/// itself many times over (a split network call joins its parts some 50 times per forward)
-/// should start inside the pool: a join there runs one part on the current worker and lets
-/// the other workers steal the rest, where a join from outside the pool hands every part
-/// over and wakes the caller afterwards (measured: the split `sample_tf_b1` is slower than
-/// the unsplit one when called from outside).
+/// itself many times over (a split transformer call joins its parts some 30 times per
+/// forward) should start inside the pool: a join there runs one part on the current worker
+/// and lets another worker steal the rest, where a join from outside the pool hands every
+/// part to the workers and wakes the caller afterwards (measured on a first version of the
+/// split forward, 2 cores: 6.1 ms per forward started inside the pool, 7.1 ms outside).
 pub fn in_pool<R: Send>(job: impl FnOnce() -> R + Send) -> R {
     let mut out = None;
     rayon::scope(|_| out = Some(job()));
