@@ -107,6 +107,10 @@ default): **7 of 10** (0, 1, 2, 3, 4, 6, 8), the best so far:
 
 Seeds 10-19 with it: 7 of 10 (11, 12, 13, 15, 17, 18, 19; steps 395-622): 14 of 20 in all.
 Still failing: 5, 7, 9, 10, 14, 16.
+Seeds 20-49 with it (same command, `seq -s, 20 49`): 12 of 30 (20, 21, 22, 24, 26, 27, 31, 34, 41,
+43, 45, 46; steps 429-647; ~20 s a success, ~30 s a failure): **26 of 50** over seeds 0-49.
+Seeds 10-19 and 20-49 were not used to pick the knobs, so 52 % is the fairer estimate than
+the 70 % of seeds 0-9 (where the knobs were tuned). Failures not yet looked at one by one.
 Knobs added: DROP_R, WAIT_TOL, RETREAT, AWAY_IF, STALL.
 Knobs (environment): T0OFF (robot0's grasp offset), ZAT0, LIFT0, TAIL (robot1's grasp, m
 towards the tail), HO (hand-over point of the handle centre), ORI_GAIN, PULL, AWAY,
