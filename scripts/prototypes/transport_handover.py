@@ -110,7 +110,14 @@ Still failing: 5, 7, 9, 10, 14, 16.
 Seeds 20-49 with it (same command, `seq -s, 20 49`): 12 of 30 (20, 21, 22, 24, 26, 27, 31, 34, 41,
 43, 45, 46; steps 429-647; ~20 s a success, ~30 s a failure): **26 of 50** over seeds 0-49.
 Seeds 10-19 and 20-49 were not used to pick the knobs, so 52 % is the fairer estimate than
-the 70 % of seeds 0-9 (where the knobs were tuned). Failures not yet looked at one by one.
+the 70 % of seeds 0-9 (where the knobs were tuned). Six failures looked at (state every
+25 steps; `... transport_handover.py 23,25,28,29,30,32 700 v 0 0`): three (25, 29, 32) are
+robot1 at its reach with the hammer held, 10-12 cm from the target bin's centre at z ~1.09
+(hammer at (-0.12..-0.13, 0.33..0.36), bin centre (-0.20, 0.45)) for 200+ steps: STALL=0.10
+does not fire at 12 cm; one (23) robot1 never takes the trash (as seed 5); one (28) robot1's
+side pose climbs to z 1.31-1.39 and never reaches the pre-grasp (the joint-limit problem of
+seeds 1 and 6); one (30) the hammer dropped at (-0.13, 0.48) rests at z 1.00 (on a wall's top
+or robot1's finger). robot1's reach over the target bin is the largest single cause.
 Knobs added: DROP_R, WAIT_TOL, RETREAT, AWAY_IF, STALL.
 Knobs (environment): T0OFF (robot0's grasp offset), ZAT0, LIFT0, TAIL (robot1's grasp, m
 towards the tail), HO (hand-over point of the handle centre), ORI_GAIN, PULL, AWAY,
