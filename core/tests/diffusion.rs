@@ -388,7 +388,7 @@ fn split_decoder_is_burns_decoder() {
     use burn::nn::attention::generate_autoregressive_mask;
     use burn::nn::transformer::{TransformerDecoderConfig, TransformerDecoderInput};
     use uapa_core::policy::layers::init_seeded;
-    use uapa_core::policy::tensor_parallel::{decoder_forward, DecoderMasks};
+    use uapa_core::policy::tensor_parallel::{DecoderMasks, SplitDecoder};
     use uapa_core::policy::transformer::memory_mask;
     let device = Device::flex();
     for (norm_first, quiet) in [(true, false), (false, false), (true, true)] {
@@ -417,7 +417,8 @@ fn split_decoder_is_burns_decoder() {
             memory: Some(&mask),
         };
         for parts in [1, 2, 3, 4] {
-            let got = decoder_forward(&decoder, x.clone(), memory.clone(), masks, parts);
+            let split = SplitDecoder::new(&decoder, parts);
+            let got = split.forward(x.clone(), memory.clone(), masks);
             assert_eq!(
                 values(got),
                 want,

@@ -142,10 +142,10 @@ fn start_noise(cond: &Tensor<3>, shape: (usize, usize), seed: u64) -> (ChaCha8Rn
 /// `shards` shards of rows, each on its own thread, and when there are fewer rows than
 /// threads (a policy acting in one environment) each shard's network calls split further
 /// over the threads left ([`EpsModel::split`]: the transformer's decoder by heads and
-/// columns, built once per call). The starting noise of all rows is drawn first, as `sample_ddim` draws it, DDIM
-/// (η = 0) treats every row on its own, and a split network call computes the same numbers,
-/// so the result is `sample_ddim`'s (tested to be identical in `core/tests/diffusion.rs`)
-/// whatever the shard count.
+/// columns, built once per call). The starting noise of all rows is drawn first, as
+/// `sample_ddim` draws it, DDIM (η = 0) treats every row on its own, and a split network call
+/// computes the same numbers, so the result is `sample_ddim`'s (tested to be identical in
+/// `core/tests/diffusion.rs`) whatever the shard count.
 ///
 /// Shapes: `cond` `[B, To, O]` → `[B, H, A]`.
 pub fn sample_ddim_sharded(

@@ -11,9 +11,10 @@
 //! (tested on flex in `core/tests/diffusion.rs`); the part count changes only the wall time.
 //!
 //! Each part's weights are copied into contiguous tensors once ([`SplitDecoder::new`],
-//! [`SplitLinear::new`]; a sampler builds them once per call, for all its DDIM steps): a product against a column view
-//! of the full weight runs 1.6–3× slower on flex than against the same columns stored on
-//! their own, which made a first version of this split slower than no split. Measured with
+//! [`SplitLinear::new`]; a sampler builds them once per call, for all its DDIM steps): a
+//! product against a column view of the full weight runs 1.6–3× slower on flex than against
+//! the same columns stored on their own, which made a first version of this split slower
+//! than no split. Measured with
 //! weights cold in cache, as they are in a forward (8 tokens, the 2-core bench host): 256 →
 //! 1024 365 µs whole, 174 µs in two contiguous halves on two threads; 1024 → 256 269 → 221 µs;
 //! 256 → 256 72 → 31 µs.
@@ -42,20 +43,6 @@ pub struct DecoderMasks<'a> {
     pub target: Option<&'a Tensor<3, Bool>>,
     /// Cross-attention mask from target to memory tokens.
     pub memory: Option<&'a Tensor<3, Bool>>,
-}
-
-/// [`TransformerDecoder::forward`] with attention masks only, each layer's work split into
-/// `parts` parts on threads of rayon's pool; builds a [`SplitDecoder`] for this one call.
-///
-/// Shapes: `target` `[B, T, d]`, `memory` `[B, S, d]` → `[B, T, d]`.
-pub fn decoder_forward(
-    decoder: &TransformerDecoder,
-    target: Tensor<3>,
-    memory: Tensor<3>,
-    masks: DecoderMasks<'_>,
-    parts: usize,
-) -> Tensor<3> {
-    SplitDecoder::new(decoder, parts).forward(target, memory, masks)
 }
 
 /// A decoder's weights cut into `parts` contiguous parts per linear layer, for forwards
@@ -160,14 +147,11 @@ pub struct SplitLinear {
 impl SplitLinear {
     /// `l`'s columns in `parts` parts (at least one; sizes differ by at most one column).
     pub fn new(l: &Linear, parts: usize) -> Self {
-        Self::from_host(&HostLinear::new(l), parts, &l.weight.device())
-    }
-
-    fn from_host(l: &HostLinear, parts: usize, device: &Device) -> Self {
+        let (host, device) = (HostLinear::new(l), l.weight.device());
         SplitLinear {
-            parts: shard_ranges(l.d_out, parts)
+            parts: shard_ranges(host.d_out, parts)
                 .into_iter()
-                .map(|r| Part::new(&[l], r, device))
+                .map(|r| Part::new(&[&host], r, &device))
                 .collect(),
         }
     }
