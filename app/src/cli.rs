@@ -454,10 +454,10 @@ Locomotion: behaviour policies default to datasets/policies/<env>.json (committe
 `uapa policies train`). The quick preset collects 5 000 transitions; the D4RL size is
 1 000 000 (200 000 for medium-replay), set with --steps.
 
-Manipulation (lift, can, square, kitchen; --kind scripted): a scripted expert runs in the
-task's workers (.deps/venv-manip, `make setup-manip`) with Gaussian noise on its translation
-actions (Kitchen: its arm joint velocities; its expert solves the arm's kinematics on the
-worker's MuJoCo model) at each --noise level (equal shares of --steps), so the
+Manipulation (lift, can, square, transport, kitchen; --kind scripted): a scripted expert
+runs in the task's workers (.deps/venv-manip, `make setup-manip`) with Gaussian noise on its
+translation actions (Transport: both arms'; Kitchen: its arm joint velocities; its expert
+solves the arm's kinematics on the worker's MuJoCo model) at each --noise level (equal shares of --steps), so the
 demonstrations are of graded quality; they end at their first success, as robomimic's do.
 --episodes N runs N whole episodes per noise level instead (to measure an expert's success
 rate; printed per level, Kitchen's with p1-p4). Written as a robomimic dataset (obs/,
@@ -478,11 +478,12 @@ Examples:
   uapa datasets generate lift --kind scripted --noise 0,0.5 --batch 4 --out lift-two-levels.hdf5
   uapa datasets generate square --kind scripted --episodes 50 --out square-50-per-level.hdf5
   uapa datasets generate kitchen --kind scripted --episodes 50 --out kitchen-50-per-level.hdf5
+  uapa datasets generate transport --kind scripted --episodes 50 --noise 0 --out transport-50.hdf5
   uapa datasets generate kitchen --kind scripted --steps 20000 --record expert --out kitchen-dart.hdf5
   uapa datasets generate kitchen --kind random --steps 2000 --out kitchen-random.hdf5")]
     Generate {
-        /// halfcheetah, hopper, lift, can, square, kitchen (scripted or random), transport
-        /// (random).
+        /// halfcheetah, hopper (behaviour policies), lift, can, square, transport, kitchen
+        /// (scripted or random).
         env: String,
         /// Dataset kind.
         #[arg(long, default_value = "medium")]

@@ -121,7 +121,7 @@ pub fn datasets(cmd: DatasetsCmd) -> Result<()> {
         );
     }
     if !recorded.is_executed() {
-        bail!("--record expert is for scripted data (--kind scripted on lift, can, square or kitchen)");
+        bail!("--record expert is for scripted data (--kind scripted on lift, can, square, transport or kitchen)");
     }
     let batch = batch.unwrap_or(8);
     let kind = DatasetKind::parse(&kind).ok_or_else(|| {

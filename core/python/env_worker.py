@@ -148,11 +148,41 @@ class Robosuite:
     def reset(self, seed):
         # robosuite's placement samplers and controller noise draw from numpy's global RNG.
         self.np.random.seed(seed % (2**32))
-        return self.flat(self.env.reset())
+        obs = self.env.reset()
+        if hasattr(self.env, "transport"):
+            t = self.env.transport
+            self.lid_start = self.np.array(t.lid_handle_pos)
+            self.hammer_start = self.np.linalg.norm(
+                self.np.array(t.payload_pos)[:2] - self.np.array(t.target_bin_pos)[:2])
+        return self.flat(obs)
+
+    def transport_stages(self):
+        """TwoArmTransport's staged reward (uapa's, robosuite has none for this task).
+
+        TwoArmTransport ignores `reward_shaping=True` (its reward is 1 on success only), so
+        returns would not rank episodes and preference labels by return would be ties.
+        Four stages of 0.25 each, so a success scores 1 as robosuite's sparse reward does:
+        the lid is off the start bin (its handle 28 cm from where it started, or below its
+        resting height 0.95 m); the trash is in the trash bin; the hammer's progress
+        towards the target bin, 1 - (its xy distance to the bin's centre) / (the distance
+        at reset), clipped to [0, 1] (1 once it is in the bin); the hammer is in the target
+        bin.
+        """
+        np, t = self.np, self.env.transport
+        lid = np.array(t.lid_handle_pos)
+        lid_off = np.linalg.norm(lid[:2] - self.lid_start[:2]) > 0.28 or lid[2] < 0.95
+        d = np.linalg.norm(np.array(t.payload_pos)[:2] - np.array(t.target_bin_pos)[:2])
+        progress = min(1.0, max(0.0, 1.0 - d / max(self.hammer_start, 1e-6)))
+        if t.payload_in_target_bin:
+            progress = 1.0
+        return 0.25 * (float(lid_off) + float(t.trash_in_trash_bin) + progress
+                       + float(t.payload_in_target_bin))
 
     def step(self, action):
         obs, reward, _, _ = self.env.step(self.np.asarray(action, dtype=float))
         done = int(bool(self.env._check_success()))
+        if hasattr(self.env, "transport"):
+            reward = self.transport_stages()
         return self.flat(obs), float(reward), False, done
 
 

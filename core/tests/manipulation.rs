@@ -44,6 +44,7 @@ fn workers_step_and_reset_reproducibly() {
         (EnvKind::Lift, 19, 7, 1),
         (EnvKind::Can, 23, 7, 1),
         (EnvKind::Square, 23, 7, 1),
+        (EnvKind::Transport, 59, 14, 1),
         (EnvKind::Kitchen, 59, 9, 4),
     ] {
         let Some(mut opts) = options(kind) else {
@@ -213,6 +214,42 @@ fn the_scripted_experts_succeed_without_noise() {
             // robosuite's flattened MjSimState (time, qpos, qvel).
             assert_eq!(c.store.states.as_ref().unwrap().cols, 32);
         }
+    }
+}
+
+#[test]
+fn the_transport_expert_clears_the_lid_and_the_trash_and_lifts_the_hammer() {
+    // The whole task takes ~450 of its 700 steps and succeeds on about half the
+    // placements (datasets/README.md): too long and too uncertain for `make test`. Its
+    // first 260 steps are reliable (10 of 10 seeded episodes measured): the lid off, the
+    // trash in its bin (the worker's staged reward 0.25 each) and the hammer lifted.
+    let Some((mut envs, wspec)) = envs(EnvKind::Transport, 260, 2) else {
+        return;
+    };
+    let expert = scripted::expert(EnvKind::Transport, &wspec).expect("an expert");
+    let policy = Noisy {
+        expert: expert.as_ref(),
+        noise: 0.0,
+        recorded: Recorded::Executed,
+    };
+    let spec = Episodes {
+        episodes: 2,
+        max_steps: None,
+        seed: 0,
+        stop_on_success: true,
+    };
+    let c = collect_in(&policy, &mut envs, &spec, &mut |_| {}).expect("collect");
+    let rewards = c.store.rewards.as_ref().expect("rewards");
+    for e in &c.store.episodes {
+        let last = rewards[e.start + e.len - 1];
+        assert!(
+            last >= 0.5,
+            "episode {e:?}: staged reward {last} at its end"
+        );
+        let top = (e.start..e.start + e.len)
+            .map(|r| c.store.observations.row(r)[2])
+            .fold(f32::MIN, f32::max);
+        assert!(top > 0.9, "episode {e:?}: the hammer rose to z {top} only");
     }
 }
 

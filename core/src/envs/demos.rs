@@ -165,7 +165,7 @@ pub fn generate(spec: &ScriptedSpec, progress: &mut dyn FnMut(usize)) -> Result<
     // Checked before any worker starts; `scripted::expert` builds the expert itself.
     if !scripted::TASKS.contains(&spec.env) {
         return Err(EnvError::Unsupported(format!(
-            "no scripted expert for {} yet (lift, can, square and kitchen have one); read robomimic's own datasets instead (`uapa inspect FILE.hdf5`)",
+            "no scripted expert for {} (lift, can, square, transport and kitchen have one); read robomimic's own datasets instead (`uapa inspect FILE.hdf5`)",
             spec.env.d4rl_name()
         )));
     }

@@ -10,6 +10,10 @@ use rand_chacha::ChaCha8Rng;
 use super::{Env, EnvError, Locomotion, LocomotionConfig};
 use crate::data::store::TrajectoryStore;
 
+/// What a policy remembers within one episode (a scripted expert's phase, say), made by
+/// [`Policy::start_episode`] at every reset and handed back at every step of that episode.
+pub type Memory = Box<dyn std::any::Any + Send>;
+
 /// Maps observations to actions.
 pub trait Policy {
     /// Writes the action for `obs` into `out` (length = action width).
@@ -27,6 +31,24 @@ pub trait Policy {
     ) {
         self.act(obs, rng, out);
         recorded.copy_from_slice(out);
+    }
+    /// A fresh memory for a new episode: `None` (the default) for a policy that acts on the
+    /// observation alone.
+    fn start_episode(&self) -> Option<Memory> {
+        None
+    }
+    /// [`Policy::act_recorded`] with the episode's memory (from [`Policy::start_episode`]),
+    /// which a policy with memory reads and updates. By default the memory is ignored.
+    fn act_remembering(
+        &self,
+        obs: &[f64],
+        memory: &mut Option<Memory>,
+        rng: &mut ChaCha8Rng,
+        out: &mut [f64],
+        recorded: &mut [f64],
+    ) {
+        let _ = memory;
+        self.act_recorded(obs, rng, out, recorded);
     }
     /// A short name for metadata.
     fn name(&self) -> String;
@@ -86,6 +108,7 @@ struct Slot<'e> {
     ret: f64,
     best: u32,
     rows: EpisodeRows,
+    memory: Option<Memory>,
 }
 
 /// The rows of one recorded episode, column by column (also used by policy evaluation's
@@ -201,6 +224,7 @@ pub fn collect_in(
             ret: 0.0,
             best: 0,
             rows: EpisodeRows::default(),
+            memory: policy.start_episode(),
         }));
     }
     // Finished episodes, keyed by episode number so the output order is fixed.
@@ -213,7 +237,13 @@ pub fn collect_in(
     while slots.iter().any(Option::is_some) {
         for (i, slot) in slots.iter_mut().enumerate() {
             let Some(s) = slot.as_mut() else { continue };
-            policy.act_recorded(&s.obs, &mut s.rng, &mut actions[i], &mut recorded[i]);
+            policy.act_remembering(
+                &s.obs,
+                &mut s.memory,
+                &mut s.rng,
+                &mut actions[i],
+                &mut recorded[i],
+            );
             for a in actions[i].iter_mut().chain(recorded[i].iter_mut()) {
                 *a = a.clamp(-1.0, 1.0);
             }
@@ -263,6 +293,7 @@ pub fn collect_in(
                     started[i] = next_episode;
                     next_episode += 1;
                     s.obs = s.env.reset(&mut s.rng)?;
+                    s.memory = policy.start_episode();
                     s.t = 0;
                     s.ret = 0.0;
                     s.best = 0;

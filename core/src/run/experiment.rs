@@ -216,7 +216,7 @@ pub fn run_experiment_jobs(
                         (*p)(Progress::Line(l));
                     }
                 };
-                say(format!("cell {} ({name}) started", i + 1));
+                say(format!("{} started", cell_label(i, &name)));
                 let r = train(
                     &cell.config,
                     &dir.join("cells").join(&name),
@@ -235,8 +235,8 @@ pub fn run_experiment_jobs(
                     },
                 );
                 say(format!(
-                    "cell {} ({name}) {}",
-                    i + 1,
+                    "{} {}",
+                    cell_label(i, &name),
                     if r.is_ok() { "finished" } else { "failed" }
                 ));
                 *slots[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
@@ -311,9 +311,8 @@ pub fn prepare_experiment(
         .filter(|(i, _)| selected(*i) && !todo.contains(i))
     {
         progress(Progress::Line(format!(
-            "cell {} ({}) already finished",
-            i + 1,
-            c.name()
+            "{} already finished",
+            cell_label(i, &c.name())
         )));
     }
     for &i in &todo {
@@ -452,15 +451,14 @@ fn run_cells_in_order(
         let result = match read_result(&cdir) {
             Some(r) => {
                 progress(Progress::Line(format!(
-                    "cell {} ({}) already finished",
-                    i + 1,
-                    cell.name()
+                    "{} already finished",
+                    cell_label(i, &cell.name())
                 )));
                 r
             }
             None => {
                 let name = cell.name();
-                progress(Progress::Line(format!("cell {} ({name})", i + 1)));
+                progress(Progress::Line(cell_label(i, &name)));
                 train(&cell.config, &cdir, &shared, &mut |p| {
                     if p.is_structured() {
                         progress(Progress::Cell {
@@ -484,4 +482,21 @@ fn run_cells_in_order(
 pub fn read_result(dir: &Path) -> Option<TrainResult> {
     let b = std::fs::read(dir.join("results.json")).ok()?;
     serde_json::from_slice(&b).ok()
+}
+
+/// How progress lines name cell `i`: by the 0-based index `uapa experiment status` prints
+/// and `--cells` takes, so a line can be acted on as it reads.
+fn cell_label(i: usize, name: &str) -> String {
+    format!("cell {i} ({name})")
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn progress_lines_number_cells_as_status_and_cells_do() {
+        // Regression: the lines counted from 1 while `status` and `--cells` count from 0,
+        // so "cell 26 … finished" was the cell `--cells 25` runs.
+        assert_eq!(super::cell_label(0, "a-s42"), "cell 0 (a-s42)");
+        assert_eq!(super::cell_label(25, "b"), "cell 25 (b)");
+    }
 }

@@ -486,8 +486,9 @@ impl Expert for KitchenExpert {
         }
     }
 
-    fn noisy_dims(&self) -> usize {
-        7
+    fn noisy_actions(&self) -> &'static [usize] {
+        // The seven arm joints; the two finger actions stay as commanded.
+        &[0, 1, 2, 3, 4, 5, 6]
     }
 
     fn task(&self) -> &'static str {

@@ -3,7 +3,9 @@
 //!
 //! Each expert is a state machine decided from the current observation alone (and scene
 //! constants the worker sends once, [`crate::envs::reply::WorkerSpec::privileged`]), so it needs no
-//! memory and any state is a valid start: a perturbed episode recovers where it is. Actions are
+//! memory and any state is a valid start: a perturbed episode recovers where it is. The
+//! Transport expert is the exception: its two-arm hand-over is a sequence whose stages look
+//! alike in one observation, so it keeps a memory per episode ([`Expert::start_episode`]). Actions are
 //! robomimic's OSC_POSE deltas (3 translation, 3 axis-angle, gripper; 1 = 5 cm or 0.5 rad) with
 //! Gaussian noise on the three translation actions (`noise`, in action units) to grade the
 //! demonstrations. Observations are the worker's robomimic low-dim keys in sorted order
@@ -14,6 +16,7 @@
 //! | [`LiftExpert`] | Lift | [`lift`] |
 //! | [`CanExpert`] | PickPlaceCan | [`can`] |
 //! | [`SquareExpert`] | NutAssemblySquare | [`square`] |
+//! | [`TransportExpert`] | TwoArmTransport (two arms; remembers within an episode) | [`transport`] |
 //! | [`KitchenExpert`] | FrankaKitchen-v1 (joint velocities, its own kinematics) | [`kitchen`] |
 //!
 //! [`geometry`] holds the small linear algebra of the Kitchen expert's own kinematics.
@@ -25,6 +28,7 @@ pub mod geometry;
 pub mod kitchen;
 pub mod lift;
 pub mod square;
+pub mod transport;
 
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -33,9 +37,10 @@ pub use can::CanExpert;
 pub use kitchen::KitchenExpert;
 pub use lift::LiftExpert;
 pub use square::SquareExpert;
+pub use transport::TransportExpert;
 
 use super::reply::WorkerSpec;
-use super::rollout::Policy;
+use super::rollout::{Memory, Policy};
 use super::EnvKind;
 
 /// Proportional gain from a position error (metres) to an OSC_POSE action (1 = 5 cm): an
@@ -74,14 +79,16 @@ pub fn wrap(a: f64, period: f64) -> f64 {
     (a + period / 2.0).rem_euclid(period) - period / 2.0
 }
 
-/// Writes `a` into `out` with N(0, noise²) added to its first `dims` values (clamped to the
-/// action range).
-fn noisy(a: &[f64], dims: usize, noise: f64, rng: &mut ChaCha8Rng, out: &mut [f64]) {
+/// Writes `a` into `out` with N(0, noise²) added to the values at `which` (clamped to the
+/// action range), drawn in that order.
+fn noisy(a: &[f64], which: &[usize], noise: f64, rng: &mut ChaCha8Rng, out: &mut [f64]) {
     out.copy_from_slice(a);
     if noise > 0.0 {
         let n = Normal::new(0.0, noise).expect("finite noise");
-        for x in out.iter_mut().take(dims) {
-            *x = (*x + n.sample(rng)).clamp(-1.0, 1.0);
+        for &i in which {
+            if let Some(x) = out.get_mut(i) {
+                *x = (*x + n.sample(rng)).clamp(-1.0, 1.0);
+            }
         }
     }
 }
@@ -89,12 +96,25 @@ fn noisy(a: &[f64], dims: usize, noise: f64, rng: &mut ChaCha8Rng, out: &mut [f6
 /// A noiseless expert: the action for an observation.
 pub trait Expert: Send + Sync {
     /// The noiseless action for `obs`, as wide as the task's actions: 7 OSC_POSE values
-    /// for the robosuite tasks, 9 joint velocities for Franka Kitchen.
+    /// for the one-arm robosuite tasks, 14 for Transport's two arms, 9 joint velocities for
+    /// Franka Kitchen. An expert with memory ([`Expert::start_episode`]) acts here as on an
+    /// episode's first step.
     fn action(&self, obs: &[f64]) -> Vec<f64>;
-    /// How many leading action values the graded noise perturbs: OSC_POSE's three
-    /// translations unless the expert says otherwise.
-    fn noisy_dims(&self) -> usize {
-        3
+    /// A fresh memory for a new episode: `None` (the default) for the experts that decide
+    /// from the observation alone.
+    fn start_episode(&self) -> Option<Memory> {
+        None
+    }
+    /// The action for `obs` with the episode's memory, which the expert updates. By
+    /// default [`Expert::action`].
+    fn action_remembering(&self, obs: &[f64], memory: &mut Option<Memory>) -> Vec<f64> {
+        let _ = memory;
+        self.action(obs)
+    }
+    /// Which action values the graded noise perturbs: OSC_POSE's three translations unless
+    /// the expert says otherwise.
+    fn noisy_actions(&self) -> &'static [usize] {
+        &[0, 1, 2]
     }
     /// The task's short name (`lift`, `can`, …).
     fn task(&self) -> &'static str;
@@ -163,7 +183,7 @@ pub struct Noisy<'a> {
 impl Policy for Noisy<'_> {
     fn act(&self, obs: &[f64], rng: &mut ChaCha8Rng, out: &mut [f64]) {
         let a = self.expert.action(obs);
-        noisy(&a, self.expert.noisy_dims(), self.noise, rng, out);
+        noisy(&a, self.expert.noisy_actions(), self.noise, rng, out);
     }
 
     fn act_recorded(
@@ -173,8 +193,23 @@ impl Policy for Noisy<'_> {
         out: &mut [f64],
         recorded: &mut [f64],
     ) {
-        let a = self.expert.action(obs);
-        noisy(&a, self.expert.noisy_dims(), self.noise, rng, out);
+        self.act_remembering(obs, &mut None, rng, out, recorded);
+    }
+
+    fn start_episode(&self) -> Option<Memory> {
+        self.expert.start_episode()
+    }
+
+    fn act_remembering(
+        &self,
+        obs: &[f64],
+        memory: &mut Option<Memory>,
+        rng: &mut ChaCha8Rng,
+        out: &mut [f64],
+        recorded: &mut [f64],
+    ) {
+        let a = self.expert.action_remembering(obs, memory);
+        noisy(&a, self.expert.noisy_actions(), self.noise, rng, out);
         match self.recorded {
             Recorded::Executed => recorded.copy_from_slice(out),
             Recorded::Expert => recorded.copy_from_slice(&a),
@@ -191,10 +226,11 @@ impl Policy for Noisy<'_> {
 }
 
 /// The tasks that have a scripted expert ([`expert`] builds one for each).
-pub const TASKS: [EnvKind; 4] = [
+pub const TASKS: [EnvKind; 5] = [
     EnvKind::Lift,
     EnvKind::Can,
     EnvKind::Square,
+    EnvKind::Transport,
     EnvKind::Kitchen,
 ];
 
@@ -205,10 +241,11 @@ pub fn expert(env: EnvKind, spec: &WorkerSpec) -> Result<Box<dyn Expert>, String
         EnvKind::Lift => (19, Box::new(LiftExpert)),
         EnvKind::Can => (23, Box::new(CanExpert::new(spec)?)),
         EnvKind::Square => (23, Box::new(SquareExpert::new(spec)?)),
+        EnvKind::Transport => (59, Box::new(TransportExpert)),
         EnvKind::Kitchen => (59, Box::new(KitchenExpert::new(spec)?)),
         other => {
             return Err(format!(
-                "no scripted expert for {} yet (lift, can, square and kitchen have one)",
+                "no scripted expert for {} (lift, can, square, transport and kitchen have one)",
                 other.d4rl_name()
             ))
         }

@@ -221,7 +221,7 @@ impl TrainConfig {
         let env = env_of(self).map_err(|e| format!("`data.env`: {e}"))?;
         if !self.data.generate.record.is_executed() && !env.is_manipulation() {
             return Err(format!(
-                "`data.generate.record = \"expert\"` needs a scripted expert (lift, can, square, kitchen); {} data come from behaviour policies: remove it",
+                "`data.generate.record = \"expert\"` needs a scripted expert (lift, can, square, transport, kitchen); {} data come from behaviour policies: remove it",
                 env.d4rl_name()
             ));
         }
