@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Writes a small file of every manipulation task the way a user would (`uapa datasets
-# generate`: scripted for the tasks with an expert, random for the others) and loads each
+# generate`: scripted for every task, random for Transport and Kitchen) and loads each
 # with robomimic 0.3.0's own SequenceDataset, train and valid filters, every item
 # (scripts/robomimic_check.py). robomimic is installed without its dependencies beside the
 # bench venv's torch (.deps/venv-bench, `make bench-compare`'s; ~5 GB with torch's CUDA
@@ -20,12 +20,12 @@ fi
 mkdir -p "$out"
 uapa="$root/target/debug/uapa"
 files=()
-for t in lift can square kitchen; do
+for t in lift can square transport kitchen; do
   "$uapa" datasets generate "$t" --kind scripted --episodes 3 --noise 0,0.5 --out "$out/$t-scripted.hdf5"
   files+=("$out/$t-scripted.hdf5")
 done
 for t in transport kitchen; do
-  # Two whole episodes: a single one would be all `train` (valid_split).
+  # Random data too (any task has them). Two whole episodes: a single one would be all `train` (valid_split).
   "$uapa" datasets generate "$t" --kind random --episodes 2 --out "$out/$t-random.hdf5"
   files+=("$out/$t-random.hdf5")
 done
