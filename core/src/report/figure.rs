@@ -363,7 +363,10 @@ where
                     ))
                     .map_err(e)?;
             }
-            legend(&mut chart, label)?;
+            // One series is what the title names; its legend box would only hide a bar.
+            if series.len() > 1 {
+                legend(&mut chart, label)?;
+            }
         }
         Plot::Histogram { series, bins } => {
             let bins = (*bins).max(1);
@@ -481,7 +484,31 @@ pub fn png(f: &Figure, path: &Path) -> DrawResult<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::tick;
+    use super::{svg, tick, Figure, Plot};
+
+    #[test]
+    fn a_bar_chart_of_one_series_has_no_legend_box_over_its_bars() {
+        // Regression: the UAPA − CPL figure's single-series legend covered its last bar.
+        let fig = |series: Vec<(String, Vec<(f64, f64)>)>| Figure {
+            name: "bars".into(),
+            title: "t".into(),
+            x_label: "x".into(),
+            y_label: "y".into(),
+            plot: Plot::Bars {
+                categories: vec!["a".into(), "b".into()],
+                series,
+            },
+        };
+        let one = svg(&fig(vec![("only series".into(), vec![(1.0, 0.5), (-1.0, 0.5)])]))
+            .expect("svg");
+        assert!(!one.contains("only series"), "a legend was drawn");
+        let two = svg(&fig(vec![
+            ("first".into(), vec![(1.0, 0.5), (2.0, 0.5)]),
+            ("second".into(), vec![(1.5, 0.5), (2.5, 0.5)]),
+        ]))
+        .expect("svg");
+        assert!(two.contains("first") && two.contains("second"));
+    }
 
     #[test]
     fn ticks_of_a_narrow_small_range_stay_distinct() {

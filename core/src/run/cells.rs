@@ -17,6 +17,12 @@ pub struct Cell {
     pub noise: String,
     /// Seed.
     pub seed: u64,
+    /// The Diff-CPL arm the grid pairs this arm with in its UAPA − CPL differences, by the
+    /// grid's design (not by which cells have finished): the same variant when the grid
+    /// runs Diff-CPL on it, otherwise the grid's first variant that Diff-CPL runs (`None`
+    /// inside: a grid without variants). Unset (`None` outside) when the grid has no
+    /// Diff-CPL.
+    pub cpl_partner: Option<Option<String>>,
     /// The cell's full config.
     pub config: TrainConfig,
 }

@@ -93,6 +93,29 @@ impl ExperimentConfig {
                 "`method_settings.{m}`: the grid's `methods` do not list `{m}`"
             )));
         }
+        // Which Diff-CPL arm each variant is paired with (see `Cell::cpl_partner`).
+        let cpl = Method::DiffCpl.name();
+        let cpl_runs = |v: &Variant| v.methods.is_empty() || v.methods.iter().any(|m| m == cpl);
+        let has_cpl = self.methods.iter().any(|m| m == cpl);
+        let first_cpl = self
+            .variants
+            .iter()
+            .find(|v| cpl_runs(v))
+            .map(|v| v.name.clone());
+        let partner = |variant: &Option<String>| -> Option<Option<String>> {
+            if !has_cpl {
+                return None;
+            }
+            let own = self
+                .variants
+                .iter()
+                .find(|v| Some(&v.name) == variant.as_ref());
+            match own {
+                Some(v) if cpl_runs(v) => Some(Some(v.name.clone())),
+                Some(_) => first_cpl.clone().map(Some),
+                None => Some(None),
+            }
+        };
         let mut out = Vec::new();
         for m in &self.methods {
             let method: Method = m.parse().map_err(PipelineError::Config)?;
@@ -138,6 +161,7 @@ impl ExperimentConfig {
                             variant: variant.clone(),
                             noise,
                             seed,
+                            cpl_partner: partner(variant),
                             config: c,
                         });
                     }
@@ -498,5 +522,45 @@ mod tests {
         // so "cell 26 … finished" was the cell `--cells 25` runs.
         assert_eq!(super::cell_label(0, "a-s42"), "cell 0 (a-s42)");
         assert_eq!(super::cell_label(25, "b"), "cell 25 (b)");
+    }
+
+    #[test]
+    fn each_arm_knows_its_diff_cpl_partner_from_the_grid_design() {
+        let text = r#"
+methods = ["diff-uapa", "diff-cpl"]
+seeds = [42]
+[data]
+env = "lift"
+[[variants]]
+name = "paper"
+[[variants]]
+name = "w0.25"
+methods = ["diff-uapa"]
+align = { prior_weight = 0.25 }
+[[variants]]
+name = "ema"
+align = { ema = true }
+"#;
+        let cfg: super::ExperimentConfig = toml::from_str(text).expect("config");
+        let cells = cfg.cells().expect("cells");
+        let partner = |arm: &str| {
+            cells
+                .iter()
+                .find(|c| c.arm() == arm)
+                .map(|c| c.cpl_partner.clone())
+        };
+        let some = |v: &str| Some(Some(Some(v.to_string())));
+        assert_eq!(partner("diff-uapa/paper"), some("paper"));
+        assert_eq!(partner("diff-uapa/ema"), some("ema"));
+        // Diff-CPL does not run w0.25: paired with the grid's first variant.
+        assert_eq!(partner("diff-uapa/w0.25"), some("paper"));
+        // Without Diff-CPL in the grid there is no partner.
+        let solo: super::ExperimentConfig =
+            toml::from_str(&text.replace(r#", "diff-cpl"]"#, "]")).expect("config");
+        assert!(solo
+            .cells()
+            .expect("cells")
+            .iter()
+            .all(|c| c.cpl_partner.is_none()));
     }
 }

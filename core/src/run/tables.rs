@@ -171,8 +171,10 @@ pub struct Difference {
 
 /// The differences a study discusses, paired by seed (success percentage points for
 /// manipulation, episode return otherwise): every arm against its own BC reference, then
-/// Diff-UAPA against Diff-CPL of the same variant (or, for a variant only Diff-UAPA runs,
-/// against Diff-CPL of the grid's first variant).
+/// Diff-UAPA against the Diff-CPL arm the grid pairs it with ([`super::cells::Cell::cpl_partner`]: the
+/// same variant, or for a variant only Diff-UAPA runs, the grid's first variant), over the
+/// seeds both have finished. A pair with no such seed yet is left out: it is never paired
+/// with another Diff-CPL arm instead.
 pub fn differences(rows: &[CellResult]) -> (Vec<Difference>, Vec<Difference>) {
     use crate::align::method::Method;
     let mut arms: Vec<(String, String)> = Vec::new();
@@ -201,7 +203,6 @@ pub fn differences(rows: &[CellResult]) -> (Vec<Difference>, Vec<Difference>) {
             .collect();
         vs_reference.push(diff(format!("{arm} − BC reference"), noise, d));
     }
-    let first_variant = rows.iter().find_map(|r| r.cell.variant.clone());
     let mut vs_cpl = Vec::new();
     for (arm, noise) in &arms {
         let Some(u) = rows
@@ -210,16 +211,7 @@ pub fn differences(rows: &[CellResult]) -> (Vec<Difference>, Vec<Difference>) {
         else {
             continue;
         };
-        let runs = |v: &Option<String>| {
-            rows.iter().any(|r| {
-                r.cell.method == Method::DiffCpl && &r.cell.variant == v && &r.cell.noise == noise
-            })
-        };
-        let against = if runs(&u.cell.variant) {
-            u.cell.variant.clone()
-        } else if runs(&first_variant) {
-            first_variant.clone()
-        } else {
+        let Some(against) = u.cell.cpl_partner.clone() else {
             continue;
         };
         let cpl_score = |seed: u64| {
@@ -238,6 +230,9 @@ pub fn differences(rows: &[CellResult]) -> (Vec<Difference>, Vec<Difference>) {
             .filter_map(|r| Some(final_and_reference(r).0 - cpl_score(r.cell.seed)?))
             .filter(|v| v.is_finite())
             .collect();
+        if d.is_empty() {
+            continue;
+        }
         let cpl = match &against {
             Some(v) => format!("diff-cpl/{v}"),
             None => "diff-cpl".into(),
@@ -337,6 +332,7 @@ mod tests {
                 variant: None,
                 noise: "reversal:0.2:0.5".into(),
                 seed,
+                cpl_partner: Some(None),
                 config,
             },
             result: TrainResult {
@@ -352,6 +348,34 @@ mod tests {
                 contradicting: vec![0.1; success.len()],
             },
         }
+    }
+
+    #[test]
+    fn a_variant_is_never_paired_with_another_diff_cpl_arm_while_its_partner_is_unfinished() {
+        // Regression: with the Diff-CPL cells of the grid's first variant (`paper`) not on
+        // disk, `w0.25` (Diff-UAPA only) was paired with the first Diff-CPL variant that
+        // had finished (`all-groups`) and reported as "w0.25 − diff-cpl/all-groups".
+        let arm = |m: Method, v: &str, partner: &str, seed: u64, s: f64| {
+            let mut r = row(m, seed, &[s], 0.3);
+            r.cell.variant = Some(v.into());
+            r.cell.cpl_partner = (m == Method::DiffUapa).then(|| Some(partner.to_string()));
+            r
+        };
+        let rows = vec![
+            arm(Method::DiffUapa, "w0.25", "paper", 42, 0.5),
+            arm(Method::DiffUapa, "w0.25", "paper", 43, 0.6),
+            arm(Method::DiffUapa, "all-groups", "all-groups", 42, 0.4),
+            arm(Method::DiffUapa, "all-groups", "all-groups", 43, 0.4),
+            arm(Method::DiffCpl, "all-groups", "", 42, 0.3),
+            arm(Method::DiffCpl, "all-groups", "", 43, 0.2),
+        ];
+        let (_, vs_cpl) = differences(&rows);
+        let labels: Vec<&str> = vs_cpl.iter().map(|d| d.label.as_str()).collect();
+        assert_eq!(labels, ["diff-uapa/all-groups − diff-cpl/all-groups"]);
+        assert_eq!(vs_cpl[0].values.len(), 2);
+        assert!(
+            (vs_cpl[0].values[0] - 10.0).abs() < 1e-9 && (vs_cpl[0].values[1] - 20.0).abs() < 1e-9
+        );
     }
 
     #[test]
