@@ -95,6 +95,7 @@ fn paper_presets_use_table_7_for_their_task_family() {
         ("lift-paper.toml", robot),
         ("can-paper.toml", robot),
         ("square-paper.toml", robot),
+        ("transport-paper.toml", robot),
         ("kitchen-paper.toml", robot),
         ("paper.toml", d4rl),
     ] {
