@@ -499,8 +499,11 @@ mod tests {
                 series,
             },
         };
-        let one = svg(&fig(vec![("only series".into(), vec![(1.0, 0.5), (-1.0, 0.5)])]))
-            .expect("svg");
+        let one = svg(&fig(vec![(
+            "only series".into(),
+            vec![(1.0, 0.5), (-1.0, 0.5)],
+        )]))
+        .expect("svg");
         assert!(!one.contains("only series"), "a legend was drawn");
         let two = svg(&fig(vec![
             ("first".into(), vec![(1.0, 0.5), (2.0, 0.5)]),
