@@ -212,7 +212,7 @@ fn scripted(
         );
     }
     if !env.is_manipulation() {
-        bail!("--kind scripted is for manipulation tasks (lift, can, square); locomotion uses random, medium, medium-replay, expert or medium-expert");
+        bail!("--kind scripted is for manipulation tasks (lift, can, square, transport, kitchen); locomotion uses random, medium, medium-replay, expert or medium-expert");
     }
     if episodes == Some(0) || steps == 0 {
         bail!("--steps and --episodes must be at least 1");

@@ -100,7 +100,8 @@ fn scripted_lift_demos_train_a_policy_that_is_evaluated_by_success() {
     assert!((0.0..=1.0).contains(&sr));
     assert_eq!(e["normalised"].as_f64().unwrap(), 100.0 * sr);
 
-    // A locomotion kind is refused for Lift; a task without a scripted expert says so.
+    // A locomotion kind is refused for Lift, the scripted kind for a locomotion task (every
+    // manipulation task has an expert since Transport's).
     fails_with(
         &[
             "datasets", "generate", "lift", "--kind", "medium", "--out", "x.hdf5",
@@ -109,15 +110,9 @@ fn scripted_lift_demos_train_a_policy_that_is_evaluated_by_success() {
     );
     fails_with(
         &[
-            "datasets",
-            "generate",
-            "transport",
-            "--kind",
-            "scripted",
-            "--out",
-            "x.hdf5",
+            "datasets", "generate", "hopper", "--kind", "scripted", "--out", "x.hdf5",
         ],
-        "no scripted expert for transport",
+        "--kind scripted is for manipulation tasks",
     );
 }
 
