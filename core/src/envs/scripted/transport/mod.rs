@@ -36,7 +36,7 @@ mod moves;
 
 use moves::{carry, col, grasp, orient, rot, scale_to, seg, side_pose, v3, Arm, Grip};
 
-use super::geometry::norm;
+use super::geometry::{norm, sub};
 use super::{p, toward, turn, wrap, yaw, Expert};
 use crate::envs::rollout::Memory;
 
@@ -230,9 +230,7 @@ impl TransportExpert {
 /// robot0 lifts the lid off across its handle and drops it off the table in +x.
 fn robot0_lid(arm: &Arm, lid: [f64; 3], lid_quat: &[f64]) -> [f64; 7] {
     let e = arm.eef;
-    let held = arm.gap < 0.03
-        && norm([lid[0] - e[0], lid[1] - e[1], lid[2] - e[2]]) < 0.05
-        && lid[2] > 0.985;
+    let held = arm.gap < 0.03 && norm(sub(lid, e)) < 0.05 && lid[2] > 0.985;
     if held {
         let d = [LID_DROP[0] - lid[0], LID_DROP[1] - lid[1]];
         if lid[0] > LID_DROP[0] - 0.07 {
@@ -317,9 +315,7 @@ fn robot1(
     let h = s.hammer;
     let trash = v3(&obs[7..10]);
     if obs[40] <= 0.5 {
-        let held = arm.gap < 0.045
-            && norm([trash[0] - e[0], trash[1] - e[1], trash[2] - e[2]]) < 0.03
-            && trash[2] > 0.86;
+        let held = arm.gap < 0.045 && norm(sub(trash, e)) < 0.03 && trash[2] > 0.86;
         if held {
             let goal = [obs[24], obs[25], 1.0];
             if (goal[0] - trash[0]).hypot(goal[1] - trash[1]) < 0.02 {
@@ -342,7 +338,7 @@ fn robot1(
     let stage = m.stage;
     if stage == Stage::Wait {
         let (r, left) = orient(&arm.quat, &rot(&q1_start));
-        let d = [wait[0] - e[0], wait[1] - e[1], wait[2] - e[2]];
+        let d = sub(wait, e);
         if left < 0.15 && norm(d) < WAIT_TOL {
             m.stage = Stage::Side;
         }
@@ -370,11 +366,10 @@ fn robot1(
         h[1] - GRASP1 * s.u[1],
         h[2] - GRASP1 * s.u[2],
     ];
-    let to = |goal: [f64; 3]| [goal[0] - e[0], goal[1] - e[1], goal[2] - e[2]];
+    let to = |goal: [f64; 3]| sub(goal, e);
     match stage {
         Stage::Side | Stage::Approach => {
-            let presented =
-                norm([h[0] - HANDOVER[0], h[1] - HANDOVER[1], h[2] - HANDOVER[2]]) < 0.03;
+            let presented = norm(sub(h, HANDOVER)) < 0.03;
             let ready = s.held0 && presented && wrap(s.tyaw - s.hyaw, 2.0 * PI).abs() < 0.1;
             let pre = [g1[0] - 0.10 * az[0], g1[1] - 0.10 * az[1], g1[2]];
             if !ready || left > 0.1 || stage == Stage::Side {
@@ -412,7 +407,7 @@ fn robot1(
             }
             // Carry with the hammer above the walls until over the target bin, then let go.
             let goal = [obs[21], obs[22], 1.0];
-            let d = [goal[0] - h[0], goal[1] - h[1], goal[2] - h[2]];
+            let d = sub(goal, h);
             let lowest = h[2] - 0.13 * s.uz.abs() - 0.02;
             let dist = d[0].hypot(d[1]);
             m.distances.push(dist);

@@ -2,7 +2,7 @@
 //! observation, small rotation helpers, a top grasp, a carry over the bin walls, robot1's
 //! side pose. Imports the scripted experts' servo helpers and [`super::super::geometry`].
 
-use super::super::geometry::{mm, norm, quat_mat, rotvec, transpose, M3};
+use super::super::geometry::{mm, norm, quat_mat, rotvec, sub, transpose, M3};
 use super::super::{p, toward, turn, wrap, yaw};
 
 /// Height above a grasp point to hover at before descending (metres).
@@ -60,7 +60,7 @@ pub(super) fn scale_to(v: [f64; 3], len: f64) -> [f64; 3] {
 
 /// Distance from `e` to the handle's segment (the centre ± 10 cm along `u`).
 pub(super) fn seg(e: [f64; 3], hammer: [f64; 3], u: [f64; 3]) -> f64 {
-    let d = [e[0] - hammer[0], e[1] - hammer[1], e[2] - hammer[2]];
+    let d = sub(e, hammer);
     let t = (d[0] * u[0] + d[1] * u[1] + d[2] * u[2]).clamp(-0.1, 0.1);
     norm([d[0] - t * u[0], d[1] - t * u[1], d[2] - t * u[2]])
 }
@@ -115,7 +115,7 @@ pub(super) fn side_pose(q: &[f64; 4], sign: Option<f64>) -> (M3, f64) {
 
 /// Servo `obj` (held) to `goal`: up to the wall clearance first, across, then down.
 pub(super) fn carry(obj: [f64; 3], goal: [f64; 3], grip: f64) -> [f64; 7] {
-    let d = [goal[0] - obj[0], goal[1] - obj[1], goal[2] - obj[2]];
+    let d = sub(goal, obj);
     if d[0].hypot(d[1]) > 0.02 {
         if obj[2] < WALL_CLEAR - 0.01 {
             return [
@@ -151,7 +151,7 @@ pub(super) struct Grip {
 pub(super) fn grasp(arm: &Arm, target: [f64; 3], tyaw: f64, period: f64, g: Grip) -> [f64; 7] {
     let target = [target[0], target[1], target[2] + g.lift];
     let e = arm.eef;
-    let d = [target[0] - e[0], target[1] - e[1], target[2] - e[2]];
+    let d = sub(target, e);
     let hz = d[0].hypot(d[1]);
     let err = wrap(tyaw - yaw(&arm.quat), period);
     let mut a = if hz < 0.01 && d[2].abs() < g.zat {
