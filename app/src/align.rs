@@ -10,10 +10,18 @@ use uapa_core::run::pipeline::{train_rounds, Progress, TrainConfig};
 
 use crate::cli::{ExperimentArgs, ExperimentCmd, TrainArgs};
 
-/// A progress bar fed by the pipeline's progress events.
+/// A progress bar fed by the pipeline's progress events. Without a terminal (a run under
+/// `nohup`, Slurm, a pipe) the bar is hidden and would show nothing for the tens of minutes
+/// a shared stage can take: there each phase's start and, at most once a minute, its count
+/// are printed as plain lines instead.
 struct Bars {
     bar: ProgressBar,
+    /// When a hidden bar last printed a plain line (the phase and its length are the bar's).
+    plain: std::sync::Mutex<std::time::Instant>,
 }
+
+/// Seconds between two plain count lines of a hidden bar.
+const PLAIN_EVERY_S: u64 = 60;
 
 impl Bars {
     fn new() -> Self {
@@ -25,7 +33,10 @@ impl Bars {
             .expect("template")
             .progress_chars("=> "),
         );
-        Bars { bar }
+        Bars {
+            bar,
+            plain: std::sync::Mutex::new(std::time::Instant::now()),
+        }
     }
 
     fn on(&self, p: Progress<'_>) {
@@ -35,9 +46,23 @@ impl Bars {
                 self.bar.set_length(of as u64);
                 self.bar.set_prefix(name.to_string());
                 self.bar.set_message("");
+                if self.bar.is_hidden() {
+                    eprintln!("{name}: 0 of {of}");
+                    *self.plain.lock().unwrap_or_else(|e| e.into_inner()) =
+                        std::time::Instant::now();
+                }
             }
             Progress::Tick { done, msg } => {
                 self.bar.set_position(done as u64);
+                if self.bar.is_hidden() {
+                    let mut last = self.plain.lock().unwrap_or_else(|e| e.into_inner());
+                    if last.elapsed().as_secs() >= PLAIN_EVERY_S {
+                        let sep = if msg.is_empty() { "" } else { " " };
+                        let of = self.bar.length().unwrap_or(0);
+                        eprintln!("{}: {done} of {of}{sep}{msg}", self.bar.prefix());
+                        *last = std::time::Instant::now();
+                    }
+                }
                 if !msg.is_empty() {
                     self.bar.set_message(msg);
                 }

@@ -143,3 +143,27 @@ fn a_cached_reference_evaluation_reports_what_a_fresh_one_does() {
     r.unwrap();
     assert_eq!(evaluating(&lines), 1, "{lines:?}");
 }
+
+/// Rollouts of the reference report progress while they run (they printed nothing for the
+/// 20 minutes 40 Transport rollouts take): the rollouts phase gets ticks, the first right
+/// after the batch's resets.
+#[test]
+fn rollouts_of_the_reference_tick_while_they_run() {
+    let base = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../presets/quick.toml"),
+    )
+    .unwrap();
+    let mut cfg: TrainConfig = toml::from_str(&base).unwrap();
+    cfg.data.rollouts = 3;
+    let work = tempfile::tempdir().unwrap();
+    let mut phase = String::new();
+    let mut ticks = Vec::new();
+    prepare(&cfg, work.path(), &mut |p| match p {
+        Progress::Phase { name, .. } => phase = name.to_string(),
+        Progress::Tick { done, msg } if phase == "rollouts" => ticks.push((done, msg)),
+        _ => {}
+    })
+    .unwrap();
+    assert_eq!(ticks.first(), Some(&(0, "step 1".to_string())), "{ticks:?}");
+    assert!(ticks.iter().all(|(done, _)| *done < 3), "{ticks:?}");
+}

@@ -862,6 +862,13 @@ fn train_runs_on_a_d4rl_file_with_uni_rlhf_labels() {
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", text(&o.stderr));
+    // Without a terminal the hidden progress bar still says which phase is running (a run
+    // under nohup used to print nothing through its BC training).
+    let err = text(&o.stderr);
+    assert!(
+        err.lines().any(|l| l.starts_with("bc: 0 of ")),
+        "no plain phase line: {err}"
+    );
     let res: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("results.json")).unwrap()).unwrap();
     // Uni-RLHF labels are one round.

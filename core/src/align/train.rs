@@ -61,12 +61,14 @@ impl Reference {
         }
     }
 
-    /// Recorded episodes of the policy (see [`crate::policy::eval::rollouts`]).
+    /// Recorded episodes of the policy, every state shown to `on_frame` (see
+    /// [`crate::policy::eval::rollouts`]).
     pub fn rollouts(
         &self,
         env: crate::envs::EnvKind,
         episodes: usize,
         seed: u64,
+        on_frame: &mut dyn FnMut(crate::envs::Frame<'_>),
     ) -> Result<
         (
             crate::policy::eval::Evaluation,
@@ -76,8 +78,8 @@ impl Reference {
     > {
         use crate::policy::eval::rollouts;
         match self {
-            Reference::Diffusion(p) => rollouts(p, env, episodes, seed),
-            Reference::Gmm(p) => rollouts(p, env, episodes, seed),
+            Reference::Diffusion(p) => rollouts(p, env, episodes, seed, on_frame),
+            Reference::Gmm(p) => rollouts(p, env, episodes, seed, on_frame),
         }
     }
 

@@ -152,15 +152,18 @@ pub fn evaluate_observed(
 /// (observations, executed actions, rewards, simulator states; an episode that succeeds
 /// ends there as a termination, one that reaches the horizon as a time-out) and the
 /// evaluation of the same episodes. The paper's protocol labels such rollouts of the BC
-/// reference for the manipulation tasks.
+/// reference for the manipulation tasks. `on_frame` sees every state as in
+/// [`evaluate_observed`] (e.g. for progress: the episodes of a batch run in lockstep, so a
+/// frame's `t` tells how far the batch is); it cannot change the rollout.
 pub fn rollouts(
     policy: &impl ChunkPolicy,
     env: EnvKind,
     episodes: usize,
     seed: u64,
+    on_frame: &mut dyn FnMut(crate::envs::Frame<'_>),
 ) -> Result<(Evaluation, TrajectoryStore), EnvError> {
     let mut rows = Vec::new();
-    let e = run_episodes(policy, env, episodes, seed, &mut |_| {}, Some(&mut rows))?;
+    let e = run_episodes(policy, env, episodes, seed, on_frame, Some(&mut rows))?;
     let (obs_dim, act_dim) = (policy.obs_norm().lo.len(), policy.act_norm().lo.len());
     Ok((e, EpisodeRows::into_store(rows, obs_dim, act_dim)))
 }

@@ -268,7 +268,8 @@ pub fn run_experiment_jobs(
                 if let Ok(mut p) = progress.lock() {
                     (*p)(Progress::Tick {
                         done: n,
-                        msg: format!("cells of {} finished", todo.len()),
+                        // The phase's length is the cells to run: "3/6 cells finished".
+                        msg: "cells finished".to_string(),
                     });
                 }
             });

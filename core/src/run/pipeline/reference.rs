@@ -159,6 +159,9 @@ fn resume_partial(store: &TrajectoryStore, dir: &Path, bc: &BcConfig) -> Option<
         .filter(|t| &t.config == bc)
 }
 
+/// Steps of a batch of rollouts between two progress ticks.
+const ROLLOUT_TICK_STEPS: usize = 50;
+
 /// Rollouts of `reference` (`cfg.data.rollouts` episodes, reset streams from
 /// `cfg.eval.seed + 1 000 000`, apart from the evaluation episodes), cached in `work` as a
 /// D4RL-layout file keyed by the reference and the count. Returns the store, its path and
@@ -184,7 +187,25 @@ pub fn reference_rollouts(
             name: "rollouts",
             of: n,
         });
-        let (e, store) = reference.rollouts(env, n, seed)?;
+        // Episodes run in batches in lockstep: a tick every 50 steps of a batch, counting
+        // the episodes of the batches before it (a batch starts with its resets, t = 0).
+        let (mut batch_start, mut in_resets) = (0, false);
+        let (e, store) = reference.rollouts(env, n, seed, &mut |f| {
+            if f.t == 0 {
+                if !in_resets {
+                    batch_start = f.episode;
+                }
+                in_resets = true;
+                return;
+            }
+            if in_resets || f.t % ROLLOUT_TICK_STEPS == 0 {
+                progress(Progress::Tick {
+                    done: batch_start,
+                    msg: format!("step {}", f.t),
+                });
+            }
+            in_resets = false;
+        })?;
         progress(Progress::Line(match e.success {
             Some(s) => format!(
                 "rollouts of the reference: {n} episodes, {} transitions, success {:.0} %",
