@@ -33,6 +33,13 @@ expert --seed 42` (variance of the 9 dims: 0.70 0.05 0.26 0.57 0.45 0.32 0.35 1.
   error is then about half the samples' spread (half the squared difference of two samples)
   plus a bias close to the regression's whole error: the mean is learned about as well as
   by regression, the spread around it is what a sampled action adds.
+- NORM (2026-12-22, 3000 steps, H=4, the same data regenerated): 21 of the 59 observation
+  dims span under 1e-2 (untouched objects' jitter, 5e-6 to 8e-3), which min-max (`mm`, uapa's)
+  stretches to [-1, 1]. Not the cause: NORM=eps1e-2 (those dims centred, unscaled) loss 0.239,
+  error 0.57 0.07 0.27 0.48 0.45 0.45 0.31 0.51 0.51 (mm: 0.241, 0.56 0.07 0.27 0.47 0.45 0.43
+  0.30 0.51 0.50); NORM=z (z-scored, std floor 1e-3) 0.229, 0.50 0.06 0.22 0.42 0.39 0.37 0.24
+  0.42 0.42, samples differing by 0.41 0.06 0.24 0.37 0.37 0.34 0.26 0.36 0.35: a little better,
+  the spread still near the variance.
 The next things to try in uapa: x0 prediction and FiLM conditioning as ε-net options, and
 a measured closed loop with them.
 The spread of the samples stays near the actions' own variance in every variant; the
@@ -46,6 +53,12 @@ f = h5py.File(path); d = f['data']; keys = sorted(d.keys(), key=lambda k: int(k.
 Os, As = [d[k]['obs/observation'][:].astype(np.float32) for k in keys], [d[k]['actions'][:].astype(np.float32) for k in keys]
 O, A = np.concatenate(Os), np.concatenate(As)
 olo, ohi = O.min(0), O.max(0); orng = np.where(ohi - olo > 1e-6, ohi - olo, np.inf)
+NORM = os.environ.get('NORM', 'mm')
+if NORM == 'z':  # z-scored with a 1e-3 floor on the std (kitchen_bc_check.py's default)
+    mu, sd = O.mean(0), O.std(0) + 1e-3; olo, orng = mu - sd, 2 * sd
+elif NORM.startswith('eps'):  # min-max, dims whose range is under EPS left unscaled (centred only)
+    eps = float(NORM[3:]); small = ohi - olo < eps
+    olo = np.where(small, (ohi + olo) / 2 - 1, olo); orng = np.where(small, 2.0, orng)
 alo, ahi = A.min(0), A.max(0); arng = np.where(ahi - alo > 1e-6, ahi - alo, np.inf)
 no = lambda x: 2 * (x - olo) / orng - 1; na = lambda x: 2 * (x - alo) / arng - 1
 C, X = [], []
