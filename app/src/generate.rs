@@ -313,7 +313,11 @@ pub fn label(a: LabelArgs) -> Result<()> {
     let (set, stats) = annotators::label(&store, &spec)?;
     set.save(&a.out)?;
     if let Some(r) = &rec {
-        r.pairs(&set, &store);
+        let file = a
+            .dataset
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned());
+        r.pairs(&set, &store, file.as_deref());
         r.posteriors(&set);
     }
     let votes: u64 = stats.votes.iter().flatten().sum();

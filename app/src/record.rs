@@ -25,7 +25,12 @@ impl Recorder {
     pub fn frame(&self, _: &str, _: &uapa_core::envs::Frame<'_>) {
         match *self {}
     }
-    pub fn pairs(&self, _: &uapa_core::PreferenceSet, _: &uapa_core::TrajectoryStore) {
+    pub fn pairs(
+        &self,
+        _: &uapa_core::PreferenceSet,
+        _: &uapa_core::TrajectoryStore,
+        _: Option<&str>,
+    ) {
         match *self {}
     }
     pub fn posteriors(&self, _: &uapa_core::PreferenceSet) {

@@ -42,29 +42,35 @@ fn rerun_cli() -> Option<PathBuf> {
     }
 }
 
-/// Rows per entity path of a recording, from `rerun rrd print` (after `rerun rrd verify`).
+/// What `rerun <args> <rrd>` prints (it must succeed).
+fn rerun_out(cli: &Path, rrd: &Path, args: &[&str]) -> String {
+    let o = Command::new(cli)
+        .args(args)
+        .arg(rrd)
+        .env("RERUN_ANALYTICS", "0")
+        .output()
+        .expect("rerun runs");
+    assert!(
+        o.status.success(),
+        "rerun {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// Rows of data per entity path of a recording, from `rerun rrd print` (after `rerun rrd
+/// verify`); static series styles (`SeriesLines`) are not data and are not counted.
 fn entities(cli: &Path, rrd: &Path) -> BTreeMap<String, usize> {
-    let run = |args: &[&str]| {
-        let o = Command::new(cli)
-            .args(args)
-            .arg(rrd)
-            .env("RERUN_ANALYTICS", "0")
-            .output()
-            .expect("rerun runs");
-        assert!(
-            o.status.success(),
-            "rerun {args:?}: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        String::from_utf8_lossy(&o.stdout).into_owned()
-    };
-    run(&["rrd", "verify"]);
+    rerun_out(cli, rrd, &["rrd", "verify"]);
     let mut rows = BTreeMap::new();
     // `Chunk(<id>) with <n> rows (<size>) - /<entity> - data columns: [...]`
-    for line in run(&["rrd", "print"]).lines() {
+    for line in rerun_out(cli, rrd, &["rrd", "print"]).lines() {
         let Some(rest) = line.strip_prefix("Chunk(") else {
             continue;
         };
+        if rest.contains("data columns: [SeriesLines:") {
+            continue;
+        }
         let n: usize = rest
             .split(" with ")
             .nth(1)
@@ -97,6 +103,29 @@ fn hopper_data(dir: &Path) -> PathBuf {
         data.to_str().unwrap(),
     ]));
     data
+}
+
+/// The series name (`SeriesLines:names`) logged at each entity path, from the tables of
+/// `rerun rrd print -vvv`: a chunk's header line names its entity, a `SeriesLines:names`
+/// column's first row holds `[name]`.
+fn series_names(cli: &Path, rrd: &Path) -> BTreeMap<String, String> {
+    let mut names = BTreeMap::new();
+    let (mut entity, mut in_names) = (String::new(), false);
+    for line in rerun_out(cli, rrd, &["rrd", "print", "-vvv"]).lines() {
+        if let Some(rest) = line.strip_prefix("Chunk(") {
+            entity = rest.split(" - ").nth(1).unwrap_or("").trim().to_string();
+            in_names = false;
+        } else if line.contains("component: SeriesLines:names") {
+            in_names = true;
+        } else if in_names && line.contains("row_") {
+            // `│ │ row_… ┆ [thigh]   │ │`: the list between the last cell's brackets.
+            let cell = line.rsplit('┆').next().unwrap_or("");
+            let name = cell.split_once('[').and_then(|(_, r)| r.split_once(']'));
+            names.insert(entity.clone(), name.map_or("", |n| n.0).to_string());
+            in_names = false;
+        }
+    }
+    names
 }
 
 fn rows(e: &BTreeMap<String, usize>, path: &str) -> usize {
@@ -216,6 +245,12 @@ fn label_recording_holds_pairs_and_posteriors() {
         assert_eq!(rows(&e, &format!("/pairs/p{p}/votes")), 1);
     }
     assert!(!e.keys().any(|k| k.starts_with("/pairs/p3/")));
+    // The observation series carry gymnasium's documented Hopper names (the task read from
+    // the dataset's name), the entity paths the index.
+    let names = series_names(&cli, &rrd);
+    assert_eq!(names["/pairs/p0/a/obs/2"], "thigh", "{names:?}");
+    assert_eq!(names["/pairs/p2/b/obs/5"], "v_rootx", "{names:?}");
+    assert_eq!(names.len(), 3 * 2 * 11, "{names:?}");
     assert_eq!(rows(&e, "/posteriors/beta_mean"), 3);
     assert_eq!(rows(&e, "/posteriors/beta_variance"), 3);
 }

@@ -410,15 +410,8 @@ fn dim_name(ws: &Workspace, o: bool, d: usize) -> String {
                 .as_ref()
                 .and_then(|p| p.file_name())
                 .map(|n| n.to_string_lossy().into_owned());
-            let env = st
-                .metadata
-                .get("name")
-                .cloned()
-                .into_iter()
-                .chain(file)
-                .find_map(|n| uapa_core::envs::EnvKind::from_dataset_name(&n))?;
-            let names = env.obs_names().filter(|n| n.len() == st.obs_dim())?;
-            Some(format!("{}[{d:>2}]", names[d]))
+            let name = uapa_core::envs::EnvKind::documented_obs_name(st, d, file.as_deref())?;
+            Some(format!("{name}[{d:>2}]"))
         })
     });
     named.unwrap_or_else(|| format!("{}[{d:>2}]", if o { "obs" } else { "act" }))

@@ -274,6 +274,29 @@ impl EnvKind {
         EnvKind::parse(name.split(['-', '_', '.']).next()?)
     }
 
+    /// The documented name of observation column `d` of a locomotion dataset (`thigh`,
+    /// `v_rootx`), the task read from the store's `name` metadata or else from `file` (the
+    /// dataset's file name, e.g. `hopper-medium-v2.hdf5`); `None` for manipulation data
+    /// (their columns are named by robomimic keys, [`TrajectoryStore::obs_name`]), an
+    /// unknown task, or a store whose width is not the task's.
+    ///
+    /// [`TrajectoryStore::obs_name`]: crate::data::store::TrajectoryStore::obs_name
+    pub fn documented_obs_name(
+        store: &crate::data::store::TrajectoryStore,
+        d: usize,
+        file: Option<&str>,
+    ) -> Option<&'static str> {
+        let env = store
+            .metadata
+            .get("name")
+            .map(String::as_str)
+            .into_iter()
+            .chain(file)
+            .find_map(EnvKind::from_dataset_name)?;
+        let names = env.obs_names().filter(|n| n.len() == store.obs_dim())?;
+        names.get(d).copied()
+    }
+
     /// The names [`EnvKind::parse`] takes, for messages.
     pub const NAMES: &'static str = "halfcheetah, hopper, lift, can, square, transport or kitchen";
 
@@ -396,5 +419,33 @@ mod tests {
             Some(EnvKind::HalfCheetah)
         );
         assert_eq!(EnvKind::from_dataset_name("walker2d-medium-v2"), None);
+    }
+
+    #[test]
+    fn a_stores_columns_get_the_documented_names_of_its_task() {
+        use crate::data::store::{Matrix, TrajectoryStore};
+        let store = |name: Option<&str>, width: usize| TrajectoryStore {
+            observations: Matrix::new(1, width, vec![0.0; width]).unwrap(),
+            metadata: name
+                .map(|n| [("name".to_string(), n.to_string())].into())
+                .unwrap_or_default(),
+            ..TrajectoryStore::default()
+        };
+        let named = |s: &TrajectoryStore, d, file| EnvKind::documented_obs_name(s, d, file);
+        let hopper = store(Some("hopper-medium-uapa"), 11);
+        assert_eq!(named(&hopper, 2, None), Some("thigh"));
+        assert_eq!(named(&hopper, 10, None), Some("v_foot"));
+        assert_eq!(named(&hopper, 11, None), None);
+        // The metadata wins over the file name; without it the file name tells the task.
+        assert_eq!(
+            named(&hopper, 8, Some("halfcheetah-x.hdf5")),
+            Some("v_thigh")
+        );
+        let anon = store(None, 17);
+        assert_eq!(named(&anon, 8, None), None);
+        assert_eq!(named(&anon, 8, Some("halfcheetah-x.hdf5")), Some("v_rootx"));
+        // A width that is not the task's, and manipulation data, get none.
+        assert_eq!(named(&store(Some("hopper-random"), 12), 0, None), None);
+        assert_eq!(named(&store(Some("lift-scripted"), 19), 0, None), None);
     }
 }

@@ -14,7 +14,7 @@
 //! | `rollouts/<who>/ep<k>/bodies` (body frames, labelled) and `…/skeleton` (parent–child links) | Points3D, LineStrips3D | `frame` |
 //! | `rollouts/<who>/ep<k>/joints/<joint>`, `…/reward`, `…/return` | Scalars | `frame` |
 //! | `bc/loss`, `bc/lr` | Scalars | `step` |
-//! | `pairs/p<id>/{a,b}/reward`, `pairs/p<id>/{a,b}/obs/<d>` | Scalars | `t` (step in the segment) |
+//! | `pairs/p<id>/{a,b}/reward`, `pairs/p<id>/{a,b}/obs/<d>` (named by robomimic key or documented name: static SeriesLines) | Scalars | `t` (step in the segment) |
 //! | `pairs/p<id>/votes` (per group and round: first / tie / second) | TextLog | `t` = 0 |
 //! | `posteriors/{beta_mean,beta_variance}` (votes of rounds ≤ r) | BarChart | `round` |
 //!
@@ -30,7 +30,10 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-use rerun::{BarChart, LineStrips3D, Points3D, RecordingStream, Scalars, TextLog, ViewCoordinates};
+use rerun::{
+    BarChart, LineStrips3D, Points3D, RecordingStream, Scalars, SeriesLines, TextLog,
+    ViewCoordinates,
+};
 
 use crate::align::protocol::RoundResult;
 use crate::align::train::Terms;
@@ -178,6 +181,12 @@ impl Recorder {
         }
     }
 
+    fn log_static<A: rerun::AsComponents + ?Sized>(&self, path: &str, what: &A) {
+        if self.rec.log_static(path, what).is_err() {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
     fn scalar(&self, path: &str, x: f64) {
         if x.is_finite() {
             self.log(path, &Scalars::single(x));
@@ -294,13 +303,7 @@ impl Recorder {
         if !tracks.contains_key(&path) {
             let Some(sk) = f.env.skeleton() else { return };
             // MuJoCo is z-up.
-            if self
-                .rec
-                .log_static(path.as_str(), &ViewCoordinates::RIGHT_HAND_Z_UP())
-                .is_err()
-            {
-                self.dropped.fetch_add(1, Ordering::Relaxed);
-            }
+            self.log_static(&path, &ViewCoordinates::RIGHT_HAND_Z_UP());
             tracks.insert(path.clone(), Track::new(&path, sk));
         }
         let tr = tracks.get_mut(&path).expect("inserted above");
@@ -332,10 +335,20 @@ impl Recorder {
 
     /// The first [`RecordOptions::pairs`] pairs of a preference set as time series of both
     /// segments (reward and every observation dimension over the step in the segment) with
-    /// their votes as a text entry; segments outside `store` are skipped.
-    pub fn pairs(&self, set: &PreferenceSet, store: &TrajectoryStore) {
+    /// their votes as a text entry; segments outside `store` are skipped. Each observation
+    /// series is named by its robomimic key or the locomotion task's documented name
+    /// (`file`: the dataset's file name, for the task when the store's metadata lacks it);
+    /// the entity paths keep the index, so tools that address them are unaffected.
+    pub fn pairs(&self, set: &PreferenceSet, store: &TrajectoryStore, file: Option<&str>) {
         use crate::diagnostics::posteriors::{index_rows, segment_rows};
         let index = index_rows(set, store);
+        let names: Vec<Option<String>> = (0..store.obs_dim())
+            .map(|d| {
+                store.obs_name(d).or_else(|| {
+                    crate::envs::EnvKind::documented_obs_name(store, d, file).map(String::from)
+                })
+            })
+            .collect();
         for (p, pair) in set.pairs.iter().enumerate().take(self.opts.pairs) {
             let seg =
                 |s: u32| segment_rows(index.as_deref(), store.len(), set.segments[s as usize]);
@@ -344,6 +357,12 @@ impl Recorder {
             };
             let base = format!("pairs/p{p}");
             for (side, rows) in [("a", &ra), ("b", &rb)] {
+                for (d, name) in names.iter().enumerate() {
+                    if let Some(name) = name {
+                        let lines = SeriesLines::new().with_names([name.as_str()]);
+                        self.log_static(&format!("{base}/{side}/obs/{d}"), &lines);
+                    }
+                }
                 for (t, &row) in rows.iter().enumerate() {
                     self.rec.set_time_sequence("t", t as i64);
                     if let Some(r) = &store.rewards {
