@@ -125,6 +125,10 @@ checkpoints/final.{bpk,json} and, with --eval-episodes, eval.json.
 
 Settings come from --config (a TOML file of BcConfig fields; presets in presets/bc-*.toml),
 then from the flags given. Without --config: the quick preset (MLP ε-net, 2000 steps).
+ε-networks (`net`): mlp (quick), film-mlp (residual MLP, FiLM-conditioned in every block),
+unet (Chi et al.'s conditional 1-D U-Net; unet_dims = \"field\" for their 256/512/1024) and
+transformer. prediction = \"epsilon\" | \"sample\"; sampler = \"ddim\" (ddim_steps) | \"ddpm\".
+With --eval-every N the run evaluates every N steps and writes a learning curve (curve.jsonl).
 The compute backend is chosen by UAPA_BACKEND (flex, the default; tch, cuda or wgpu when
 built with that cargo feature).
 
@@ -132,6 +136,7 @@ Examples:
   uapa bc --dataset hopper-medium-uapa.hdf5 --env hopper --out runs/hopper-bc
   uapa bc --dataset halfcheetah-medium-uapa.hdf5 --env halfcheetah --steps 20000 --out runs/hc-bc
   uapa bc --dataset hc.hdf5 --env halfcheetah --config presets/bc-paper.toml --out runs/hc-tf
+  uapa bc --dataset can.hdf5 --env can --net unet --steps 20000 --eval-every 5000 --out runs/can-unet
   uapa bc --dataset hopper.hdf5 --env hopper --eval-episodes 2 --out runs/b --rerun runs/b.rrd")]
     Bc(BcArgs),
     /// Align a policy to preferences over iterative rounds (Algorithm 1: BC reference, Beta
@@ -384,7 +389,7 @@ pub struct BcArgs {
     /// Settings (TOML with BcConfig fields; missing fields take the quick preset's values).
     #[arg(long, value_name = "TOML")]
     pub config: Option<PathBuf>,
-    /// ε-network: mlp or transformer [config: net; default mlp].
+    /// ε-network: mlp, film-mlp, unet or transformer [config: net; default mlp].
     #[arg(long)]
     pub net: Option<String>,
     /// Optimiser steps [config: steps; default 2000].
@@ -413,6 +418,18 @@ pub struct BcArgs {
     /// result is identical to an uninterrupted run.
     #[arg(long)]
     pub resume: bool,
+    /// Learning curve: evaluate the policy being trained every this many steps (and at the
+    /// last), one line of curve.jsonl each: success or return, loss on fixed windows,
+    /// training wall and CPU seconds (0: no curve).
+    #[arg(long, default_value_t = 0, value_name = "STEPS")]
+    pub eval_every: usize,
+    /// Episodes of each learning-curve evaluation (the studies use ≥ 50).
+    #[arg(long, default_value_t = 50, value_name = "N")]
+    pub curve_episodes: usize,
+    /// Hold the dataset's last K episodes out of training; the curve's loss is measured on
+    /// them (0: on a fixed sample of the training windows).
+    #[arg(long, default_value_t = 0, value_name = "K")]
+    pub holdout_episodes: usize,
 }
 
 /// `uapa policies …`.

@@ -9,6 +9,7 @@ use uapa_core::envs::EnvKind;
 use uapa_core::io::inspect::{self, Loaded};
 use uapa_core::policy::bc::Trainer;
 use uapa_core::policy::config::{lr_at, BcConfig};
+use uapa_core::policy::curve::{cpu_seconds, read_curve, CurvePoint, LossWindows};
 use uapa_core::policy::eval::evaluate_observed;
 use uapa_core::run::dir::{Metric, RunDir, Status};
 
@@ -28,6 +29,22 @@ pub fn bc(a: BcArgs) -> Result<()> {
         bail!("{} has no transitions", a.dataset.display());
     }
     let cfg = bc_config(&a)?;
+    let (store, held) = match a.holdout_episodes {
+        0 => (*store, None),
+        k => {
+            let n = store.episodes.len();
+            let (train, held) = n
+                .checked_sub(k)
+                .and_then(|first| store.split_at_episode(first))
+                .ok_or_else(|| {
+                    anyhow!(
+                        "--holdout-episodes {k}: {} has {n} episodes; hold out fewer, so some are left to train on",
+                        a.dataset.display()
+                    )
+                })?;
+            (train, Some(held))
+        }
+    };
     uapa_core::policy::backend::Backend::from_env()?.device()?;
     let rec = crate::record::open(&a.record, "uapa bc")?;
     let run = RunDir::create(&a.out)?;
@@ -52,6 +69,13 @@ pub fn bc(a: BcArgs) -> Result<()> {
         Trainer::new(&store, &cfg)
     };
     run.truncate_metrics(trainer.step)?;
+    let mut curve = Curve::open(
+        &run,
+        &a,
+        &trainer,
+        held.as_ref().unwrap_or(&store),
+        held.is_some(),
+    )?;
     let bar = ProgressBar::new(cfg.steps as u64);
     bar.set_style(
         ProgressStyle::with_template("bc [{bar:30}] {pos}/{len} {msg} ({per_sec}, eta {eta})")
@@ -66,7 +90,7 @@ pub fn bc(a: BcArgs) -> Result<()> {
         .map_or(cfg.steps, |n| (first + n).min(cfg.steps));
     while trainer.step < stop {
         let step = trainer.step;
-        let loss = trainer.step();
+        let loss = curve.timed(|| trainer.step());
         bar.set_position(step as u64 + 1);
         if let Some(r) = &rec {
             r.bc_step(step, loss as f64, lr_at(&cfg, step));
@@ -91,8 +115,10 @@ pub fn bc(a: BcArgs) -> Result<()> {
                 finished: false,
             })?;
         }
+        curve.maybe_point(&trainer, env, &bar)?;
         if trainer.step % a.checkpoint_every.max(1) == 0 || trainer.step == stop {
             trainer.save(&stem)?;
+            curve.save_clock(trainer.step)?;
         }
     }
     bar.finish_and_clear();
@@ -137,6 +163,146 @@ pub fn bc(a: BcArgs) -> Result<()> {
     Ok(())
 }
 
+/// A run's learning curve (`--eval-every`): the fixed loss windows, the training clock and
+/// `curve.jsonl`.
+struct Curve {
+    every: usize,
+    episodes: usize,
+    windows: Option<LossWindows>,
+    path: std::path::PathBuf,
+    clock_path: std::path::PathBuf,
+    /// Training wall and CPU seconds so far (evaluations excluded).
+    wall: f64,
+    cpu: f64,
+    last: Option<usize>,
+    steps: usize,
+    seed: u64,
+    holdout: usize,
+}
+
+/// The training clock saved beside each checkpoint, so a resumed curve keeps counting.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Clock {
+    step: usize,
+    train_wall_s: f64,
+    train_cpu_s: f64,
+    /// `--holdout-episodes` of the run: its training data.
+    #[serde(default)]
+    holdout_episodes: usize,
+}
+
+impl Curve {
+    fn open(
+        run: &RunDir,
+        a: &BcArgs,
+        trainer: &Trainer,
+        loss_store: &uapa_core::data::store::TrajectoryStore,
+        held_out: bool,
+    ) -> Result<Curve> {
+        let path = run.path.join("curve.jsonl");
+        let clock_path = run.path.join("checkpoints/last.clock.json");
+        let clock: Option<Clock> = std::fs::read(&clock_path)
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+            .filter(|c: &Clock| c.step == trainer.step);
+        if let Some(c) = clock
+            .as_ref()
+            .filter(|c| c.holdout_episodes != a.holdout_episodes)
+        {
+            bail!(
+                "--resume needs the run's --holdout-episodes {} (its training data); got {}",
+                c.holdout_episodes,
+                a.holdout_episodes
+            );
+        }
+        let kept = read_curve(&path, trainer.step);
+        if a.eval_every > 0 || path.exists() {
+            let mut text = String::new();
+            for p in &kept {
+                text.push_str(&serde_json::to_string(p)?);
+                text.push('\n');
+            }
+            uapa_core::io::write_atomic(&path, text.as_bytes())?;
+        }
+        let windows = (a.eval_every > 0).then(|| {
+            LossWindows::new(loss_store, &trainer.policy(), held_out, trainer.config.seed)
+        });
+        Ok(Curve {
+            every: a.eval_every,
+            episodes: a.curve_episodes,
+            windows,
+            path,
+            clock_path,
+            wall: clock.as_ref().map_or(0.0, |c| c.train_wall_s),
+            cpu: clock.as_ref().map_or(0.0, |c| c.train_cpu_s),
+            last: kept.last().map(|p| p.step),
+            holdout: a.holdout_episodes,
+            steps: trainer.config.steps,
+            seed: trainer.config.seed,
+        })
+    }
+
+    /// Runs one training step, adding its wall and CPU time to the clock.
+    fn timed<R>(&mut self, step: impl FnOnce() -> R) -> R {
+        let (t, c) = (Instant::now(), cpu_seconds());
+        let r = step();
+        self.wall += t.elapsed().as_secs_f64();
+        self.cpu += cpu_seconds() - c;
+        r
+    }
+
+    /// Evaluates and appends a point when the curve is due one at this step.
+    fn maybe_point(&mut self, trainer: &Trainer, env: EnvKind, bar: &ProgressBar) -> Result<()> {
+        let Some(windows) = &self.windows else {
+            return Ok(());
+        };
+        let s = trainer.step;
+        if !(s.is_multiple_of(self.every) || s == self.steps) || self.last >= Some(s) {
+            return Ok(());
+        }
+        let policy = trainer.policy();
+        let e = uapa_core::policy::eval::evaluate(&policy, env, self.episodes, self.seed)?;
+        let loss = windows.loss(&policy, self.seed);
+        let p = CurvePoint::new(s, (self.wall, self.cpu), &e, (loss, windows.on));
+        let mut line = serde_json::to_string(&p)?;
+        line.push('\n');
+        use std::io::Write;
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&self.path)
+            .and_then(|mut f| f.write_all(line.as_bytes()))
+            .map_err(|e| anyhow!("cannot append to {}: {e}", self.path.display()))?;
+        self.last = Some(s);
+        let score = match p.success {
+            Some(sr) => format!("success {:.0} %", 100.0 * sr),
+            None => format!("return {:.1}", p.mean_return),
+        };
+        bar.suspend(|| {
+            crate::outln!(
+                "curve: step {s}: {score} over {} episodes, loss {:.4} ({}), {:.0} s CPU / {:.0} s wall training",
+                p.episodes,
+                p.loss,
+                p.loss_on,
+                p.train_cpu_s,
+                p.train_wall_s
+            )
+        });
+        Ok(())
+    }
+
+    fn save_clock(&self, step: usize) -> Result<()> {
+        let c = Clock {
+            step,
+            train_wall_s: self.wall,
+            train_cpu_s: self.cpu,
+            holdout_episodes: self.holdout,
+        };
+        uapa_core::io::write_atomic(&self.clock_path, &serde_json::to_vec(&c)?)?;
+        Ok(())
+    }
+}
+
 /// The settings of `uapa bc`: the --config file (or the quick preset), then the flags.
 fn bc_config(a: &BcArgs) -> Result<BcConfig> {
     let mut cfg = match &a.config {
@@ -160,12 +326,12 @@ fn bc_config(a: &BcArgs) -> Result<BcConfig> {
     cfg.batch = a.batch.unwrap_or(cfg.batch);
     cfg.lr = a.lr.unwrap_or(cfg.lr);
     cfg.seed = a.seed.unwrap_or(cfg.seed);
-    if cfg.steps == 0 || cfg.batch == 0 || cfg.horizon < cfg.obs_steps + cfg.act_steps - 1 {
-        bail!(
-            "invalid BC settings: need steps > 0, batch > 0 and horizon ≥ obs_steps + act_steps − 1 \
-             (got steps {}, batch {}, horizon {}, obs_steps {}, act_steps {})",
-            cfg.steps, cfg.batch, cfg.horizon, cfg.obs_steps, cfg.act_steps
-        );
+    let problems = cfg.problems();
+    if !problems.is_empty() {
+        let from = a.config.as_ref().map_or("the flags".to_string(), |p| {
+            format!("{} and the flags", p.display())
+        });
+        bail!("invalid BC settings ({from}):\n  {}", problems.join("\n  "));
     }
     Ok(cfg)
 }

@@ -97,8 +97,15 @@ fn job(name: &str, data: &Path) -> Result<Job, String> {
             let s = Schedule::squared_cosine(100);
             (
                 Box::new(move || {
-                    let (_, grads) =
-                        ddpm_grads(&model, &s, x0.clone(), cond.clone(), &mut rng, shards);
+                    let (_, grads) = ddpm_grads(
+                        &model,
+                        &s,
+                        x0.clone(),
+                        cond.clone(),
+                        &mut rng,
+                        shards,
+                        uapa_core::policy::config::Prediction::Epsilon,
+                    );
                     model = opt.step(1e-4, model.clone(), grads);
                 }),
                 Some(flops::step(flops::transformer_forward(), b, false)),

@@ -62,7 +62,14 @@ fn bench(c: &mut Criterion) {
         let cond = normal(&mut rng, [b, TO, O], &device);
         g.bench_function(format!("bc_step_{name}_b{b}"), |bch| {
             bch.iter(|| {
-                let loss = ddpm_loss(&model, &s, x0.clone(), cond.clone(), &mut rng);
+                let loss = ddpm_loss(
+                    &model,
+                    &s,
+                    x0.clone(),
+                    cond.clone(),
+                    &mut rng,
+                    uapa_core::policy::config::Prediction::Epsilon,
+                );
                 let grads = GradientsParams::from_grads(loss.backward(), &model);
                 model = opt.step(1e-4, model.clone(), grads);
             })

@@ -8,11 +8,14 @@ use burn::optim::{AdamWConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use uapa_core::policy::config::Prediction;
 use uapa_core::policy::diffusion::{ddpm_loss, normal, q_sample, sample_ddim, sample_ddpm};
+use uapa_core::policy::film_mlp::EpsFilmMlpConfig;
 use uapa_core::policy::layers::step_embedding;
 use uapa_core::policy::mlp::{EpsMlp, EpsMlpConfig};
 use uapa_core::policy::net::{EpsModel, EpsNet, EpsNetConfig};
 use uapa_core::policy::transformer::EpsTransformerConfig;
+use uapa_core::policy::unet::EpsUnetConfig;
 use uapa_core::policy::Schedule;
 
 fn values(t: Tensor<3>) -> Vec<f32> {
@@ -82,7 +85,7 @@ fn train_bimodal_with(cfg: &EpsNetConfig, seed: u64, steps: usize) -> (EpsNet, V
         let x = common::bimodal(&mut rng, b);
         let x0 = Tensor::from_data(TensorData::new(x, [b, 1, 1]), &device);
         let cond = Tensor::zeros([b, 1, 1], &device);
-        let loss = ddpm_loss(&model, &s, x0, cond, &mut rng);
+        let loss = ddpm_loss(&model, &s, x0, cond, &mut rng, Prediction::Epsilon);
         losses.push(loss.clone().into_scalar::<f32>());
         let g = GradientsParams::from_grads(loss.backward(), &model);
         model = opt.step(1e-3, model, g);
@@ -298,7 +301,12 @@ fn sharded_bc_gradients_are_the_unsharded_gradient() {
     use uapa_core::policy::config::BcConfig;
     use uapa_core::policy::net::NetKind;
     let store = common::hopper(DatasetKind::Medium, 2000, 42);
-    for net in [NetKind::Mlp, NetKind::Transformer] {
+    for net in [
+        NetKind::Mlp,
+        NetKind::Transformer,
+        NetKind::FilmMlp,
+        NetKind::Unet,
+    ] {
         let cfg = BcConfig::new()
             .with_net(net)
             .with_batch(37)
@@ -306,7 +314,10 @@ fn sharded_bc_gradients_are_the_unsharded_gradient() {
             .with_width(32)
             .with_heads(2)
             .with_tf_layers(1)
-            .with_ff(64);
+            .with_ff(64)
+            .with_unet_dims(uapa_core::policy::config::UnetDims(vec![16, 32]))
+            .with_groups(4)
+            .with_step_emb(16);
         let mut one = Trainer::new(&store, &cfg);
         // A few steps first, so the weights are not the initial ones.
         for _ in 0..3 {
@@ -365,16 +376,61 @@ fn sharded_ddim_sampling_is_sample_ddim() {
                 .with_layers(1)
                 .with_ff(64),
         ),
+        EpsNetConfig::FilmMlp(
+            EpsFilmMlpConfig::new(3, 4, 5, 2)
+                .with_hidden(32)
+                .with_blocks(2)
+                .with_emb_dim(16),
+        ),
+        EpsNetConfig::Unet(
+            EpsUnetConfig::new(3, 4, 5, 2, vec![8, 16])
+                .with_groups(4)
+                .with_emb_dim(16),
+        ),
     ] {
         let model = cfg.init_seeded(&device, 5);
-        let (h, a, o) = match &cfg {
-            EpsNetConfig::Mlp(c) => (c.horizon, c.act_dim, c.obs_dim),
-            EpsNetConfig::Transformer(c) => (c.horizon, c.act_dim, c.obs_dim),
-        };
+        let (h, a, o) = dims(&cfg);
         let cond = normal(&mut ChaCha8Rng::seed_from_u64(1), [64, 2, o], &device);
         let want = values(sample_ddim(&model, &s, cond.clone(), (h, a), 10, 9));
         for shards in [1, 2, 3, 7, 64, 80] {
             let got = sample_ddim_sharded(&model, &s, cond.clone(), (h, a), 10, 9, shards);
+            assert_eq!(values(got), want, "{shards} shards");
+        }
+    }
+}
+
+/// (H, A, O) of a network's settings.
+fn dims(cfg: &EpsNetConfig) -> (usize, usize, usize) {
+    match cfg {
+        EpsNetConfig::Mlp(c) => (c.horizon, c.act_dim, c.obs_dim),
+        EpsNetConfig::Transformer(c) => (c.horizon, c.act_dim, c.obs_dim),
+        EpsNetConfig::FilmMlp(c) => (c.horizon, c.act_dim, c.obs_dim),
+        EpsNetConfig::Unet(c) => (c.horizon, c.act_dim, c.obs_dim),
+    }
+}
+
+/// Sharded DDPM sampling gives exactly `sample_ddpm`'s chunks, whatever the shard count:
+/// every step's noise is drawn for all rows first, in `sample_ddpm`'s order.
+#[test]
+fn sharded_ddpm_sampling_is_sample_ddpm() {
+    use uapa_core::policy::diffusion::sample_ddpm_sharded;
+    let device = Device::flex();
+    let s = Schedule::squared_cosine(20);
+    for cfg in [
+        EpsNetConfig::Mlp(EpsMlpConfig::new(3, 4, 5, 2).with_hidden(32)),
+        EpsNetConfig::Unet(
+            EpsUnetConfig::new(3, 4, 5, 2, vec![8, 16])
+                .with_groups(4)
+                .with_emb_dim(16),
+        ),
+    ] {
+        let model = cfg.init_seeded(&device, 5);
+        let (h, a, o) = dims(&cfg);
+        let cond = normal(&mut ChaCha8Rng::seed_from_u64(1), [9, 2, o], &device);
+        let want = values(sample_ddpm(&model, &s, cond.clone(), (h, a), 9));
+        assert!(want.iter().all(|v| v.is_finite() && v.abs() <= 1.0 + 1e-5));
+        for shards in [1, 2, 4, 9, 16] {
+            let got = sample_ddpm_sharded(&model, &s, cond.clone(), (h, a), 9, shards);
             assert_eq!(values(got), want, "{shards} shards");
         }
     }

@@ -110,8 +110,15 @@ pub fn bc_losses(policy: &Reference, reference: &Reference, h: &HeldOut, seed: u
             Reference::Diffusion(p) => {
                 let s = Schedule::squared_cosine(p.config.diffusion_steps);
                 let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xD21F7);
-                ddpm_loss(&p.model, &s, x0.clone(), cond.clone(), &mut rng).into_scalar::<f32>()
-                    as f64
+                ddpm_loss(
+                    &p.model,
+                    &s,
+                    x0.clone(),
+                    cond.clone(),
+                    &mut rng,
+                    p.config.prediction,
+                )
+                .into_scalar::<f32>() as f64
             }
             Reference::Gmm(p) => {
                 let lp = p.model.log_prob(cond.clone(), x0.clone());

@@ -11,7 +11,7 @@ use rand_distr::{Distribution, StandardNormal};
 use super::loss::{diffusion_advantage, likelihood_advantage};
 use super::terms::Forward;
 use super::train::{Aligner, Learner};
-use crate::policy::diffusion::q_sample;
+use crate::policy::diffusion::{q_sample, AsEpsilon};
 use crate::policy::net::EpsModel;
 
 /// A step's random draws per window, in window order: diffusion steps and ε (empty for the
@@ -107,7 +107,12 @@ impl Aligner {
                 theta,
                 reference,
                 schedule,
+                prediction,
             } => {
+                // An x₀-predicting pair is compared in ε-space, as the paper's losses are
+                // written (policy/diffusion.rs); for ε-prediction these are the networks.
+                let theta = AsEpsilon::new(theta, schedule, *prediction);
+                let reference = AsEpsilon::new(reference, schedule, *prediction);
                 let [_, h, a] = x0.dims();
                 let t = &noise.t;
                 let eps_data = TensorData::new(noise.eps.clone(), [n * w, h, a]);

@@ -98,6 +98,9 @@ pub(super) enum Learner {
         theta: EpsNet,
         reference: EpsNet,
         schedule: Schedule,
+        /// What both networks predict; the losses see them as ε-predictors
+        /// ([`crate::policy::diffusion::AsEpsilon`]).
+        prediction: crate::policy::config::Prediction,
     },
     Gmm {
         theta: GmmNet,
@@ -115,10 +118,12 @@ impl Learner {
                 theta,
                 reference,
                 schedule,
+                prediction,
             } => Learner::Diffusion {
                 theta: crate::policy::shard::fresh(theta),
                 reference: reference.clone(),
                 schedule: schedule.clone(),
+                prediction: *prediction,
             },
             Learner::Gmm { theta, reference } => Learner::Gmm {
                 theta: crate::policy::shard::fresh(theta),
@@ -200,6 +205,7 @@ impl Aligner {
                 theta: p.model.clone().train(),
                 reference: p.model.clone(),
                 schedule: Schedule::squared_cosine(p.config.diffusion_steps),
+                prediction: p.config.prediction,
             },
             Reference::Gmm(p) => Learner::Gmm {
                 theta: p.model.clone().train(),
@@ -482,10 +488,12 @@ impl Aligner {
                 theta,
                 reference,
                 schedule,
+                prediction,
             } => Learner::Diffusion {
                 theta: theta.valid(),
                 reference: reference.clone(),
                 schedule: schedule.clone(),
+                prediction: *prediction,
             },
             Learner::Gmm { theta, reference } => Learner::Gmm {
                 theta: theta.valid(),

@@ -272,6 +272,39 @@ impl TrajectoryStore {
         out
     }
 
+    /// The store cut before episode `first`: (episodes before it, episodes from it on),
+    /// every column sliced alike, metadata and provenance kept on both. `None` when `first`
+    /// is 0 or past the last episode (one side would be empty).
+    pub fn split_at_episode(&self, first: usize) -> Option<(TrajectoryStore, TrajectoryStore)> {
+        if first == 0 || first >= self.episodes.len() {
+            return None;
+        }
+        let row = self.episodes[first].start;
+        let part = |a: usize, b: usize, eps: &[Episode]| TrajectoryStore {
+            observations: self.observations.slice_rows(a, b),
+            next_observations: self.next_observations.as_ref().map(|m| m.slice_rows(a, b)),
+            actions: self.actions.slice_rows(a, b),
+            rewards: self.rewards.as_ref().map(|r| r[a..b].to_vec()),
+            terminals: self.terminals[a..b].to_vec(),
+            timeouts: self.timeouts[a..b].to_vec(),
+            states: self.states.as_ref().map(|m| m.slice_rows(a, b)),
+            episodes: eps
+                .iter()
+                .map(|e| Episode {
+                    start: e.start - a,
+                    ..e.clone()
+                })
+                .collect(),
+            obs_keys: self.obs_keys.clone(),
+            metadata: self.metadata.clone(),
+            provenance: self.provenance.clone(),
+        };
+        Some((
+            part(0, row, &self.episodes[..first]),
+            part(row, self.len(), &self.episodes[first..]),
+        ))
+    }
+
     /// Episode index and offset of raw row `row` (binary search over episode starts).
     pub fn locate(&self, row: usize) -> Option<(usize, usize)> {
         if row >= self.len() {

@@ -9,7 +9,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::config::{lr_at, BcConfig};
+use super::config::{lr_at, BcConfig, DecayScope};
 use super::diffusion::ddpm_grads;
 use super::net::EpsNet;
 use super::schedule::Schedule;
@@ -60,6 +60,7 @@ pub struct Trainer {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct TrainerMeta {
     step: usize,
+    #[serde(deserialize_with = "super::config::deserialize_lenient")]
     config: BcConfig,
 }
 
@@ -102,8 +103,13 @@ impl Trainer {
             config: cfg.clone(),
             ema,
             model,
+            // With decay on Linear weights only, AdamW decays nothing and `step` decays those
+            // weights itself, in the same place AdamW would (before the update).
             opt: AdamWConfig::new()
-                .with_weight_decay(cfg.weight_decay as f32)
+                .with_weight_decay(match cfg.decay {
+                    DecayScope::All => cfg.weight_decay as f32,
+                    DecayScope::LinearWeights => 0.0,
+                })
                 .init(),
             step: 0,
             data,
@@ -119,6 +125,12 @@ impl Trainer {
     pub fn step(&mut self) -> f32 {
         let (lv, g) = self.step_gradient();
         let lr = lr_at(&self.config, self.step);
+        if self.config.decay == DecayScope::LinearWeights && self.config.weight_decay > 0.0 {
+            self.model = decay_linear_weights(
+                self.model.clone(),
+                (1.0 - lr * self.config.weight_decay) as f32,
+            );
+        }
         self.model = self.opt.step(lr, self.model.clone(), g);
         self.ema = super::ema::ema_update(self.ema.clone(), &self.model, self.step);
         self.step += 1;
@@ -135,9 +147,13 @@ impl Trainer {
     fn step_gradient(&self) -> (f32, GradientsParams) {
         let cfg = &self.config;
         let device = self.model_device();
-        let mut rng = ChaCha8Rng::seed_from_u64(
-            cfg.seed ^ 0xBC ^ (self.step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
-        );
+        let step_seed = cfg.seed ^ 0xBC ^ (self.step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        let mut rng = ChaCha8Rng::seed_from_u64(step_seed);
+        if cfg.dropout > 0.0 {
+            // Dropout masks come from burn's global RNG: seeded per step, a run with one
+            // shard is reproducible and resumable (several shards draw in thread order).
+            device.seed(step_seed ^ 0xD209);
+        }
         let (cond, x0) = sample_batch(
             &self.data,
             cfg,
@@ -146,7 +162,15 @@ impl Trainer {
             &mut rng,
             &device,
         );
-        ddpm_grads(&self.model, &self.schedule, x0, cond, &mut rng, cfg.shards)
+        ddpm_grads(
+            &self.model,
+            &self.schedule,
+            x0,
+            cond,
+            &mut rng,
+            cfg.shards,
+            cfg.prediction,
+        )
     }
 
     fn model_device(&self) -> Device {
@@ -198,20 +222,50 @@ impl Trainer {
     /// The trained policy: the EMA weights (or the last ones when `ema` is off), detached
     /// from autodiff.
     pub fn finish(self) -> DiffusionPolicy {
+        self.policy()
+    }
+
+    /// The policy [`Trainer::finish`] would return now, leaving the training as it is (for
+    /// a learning curve's evaluations).
+    pub fn policy(&self) -> DiffusionPolicy {
         let model = if self.config.ema {
-            self.ema
+            self.ema.clone()
         } else {
             self.model.valid()
         };
         DiffusionPolicy {
-            config: self.config,
+            config: self.config.clone(),
             model,
-            obs_norm: self.obs_norm,
-            act_norm: self.act_norm,
+            obs_norm: self.obs_norm.clone(),
+            act_norm: self.act_norm.clone(),
             obs_dim: self.obs_dim,
             act_dim: self.act_dim,
         }
     }
+}
+
+/// Multiplies every rank-2 parameter (the weight matrices of Linear layers, attention's
+/// projections included; burn stores no other rank-2 parameter in these nets) by `factor`,
+/// keeping ids and autodiff leaves: decoupled weight decay on Linear weights only.
+fn decay_linear_weights(model: EpsNet, factor: f32) -> EpsNet {
+    struct Decay(f32);
+    impl burn::module::ModuleMapper for Decay {
+        fn map_float<const D: usize>(
+            &mut self,
+            param: burn::module::Param<burn::tensor::Tensor<D>>,
+        ) -> burn::module::Param<burn::tensor::Tensor<D>> {
+            if D != 2 {
+                return param;
+            }
+            let f = self.0;
+            // Scaled outside autodiff, then a leaf again as the optimiser leaves it.
+            param.map(|t| {
+                let grad = t.is_require_grad();
+                burn::tensor::Tensor::from_inner(t.inner() * f).set_require_grad(grad)
+            })
+        }
+    }
+    model.map(&mut Decay(factor))
 }
 
 /// Trains a diffusion policy by behaviour cloning; `progress(step, loss)` after every step.

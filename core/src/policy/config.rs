@@ -1,11 +1,111 @@
 //! Settings of a diffusion policy and its BC training: windows (H, To, Ta), the ε-network,
-//! the diffusion schedule, the optimiser and its learning-rate schedule.
+//! what it predicts, the diffusion schedule and sampler, the optimiser and its learning-rate
+//! schedule. The policy wing's module doc has a line per choice: what the field does and
+//! where we differ.
 
 use burn::config::Config;
+use serde::{Deserialize, Serialize};
 
+use super::film_mlp::EpsFilmMlpConfig;
 use super::mlp::EpsMlpConfig;
 use super::net::{EpsNetConfig, NetKind};
 use super::transformer::EpsTransformerConfig;
+use super::unet::EpsUnetConfig;
+
+/// What the network predicts from a noisy chunk (diffusers' `prediction_type`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Prediction {
+    /// The noise ε (Chi et al.'s default); the loss is ‖ε − ε_θ‖².
+    #[default]
+    Epsilon,
+    /// The clean chunk x₀; the loss is ‖x₀ − x̂₀‖² (unweighted, as diffusers trains it).
+    Sample,
+}
+
+/// How evaluation samples a chunk.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Sampler {
+    /// Deterministic DDIM (η = 0) over `ddim_steps` steps.
+    #[default]
+    Ddim,
+    /// The full DDPM chain over all `diffusion_steps` steps (Chi et al.'s evaluation for the
+    /// U-Net: 100 steps, fixed-small variance).
+    Ddpm,
+}
+
+/// Which parameters AdamW's weight decay applies to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum DecayScope {
+    /// Every parameter (burn's AdamW; diffusion_policy's U-Net workspace does the same).
+    #[default]
+    All,
+    /// Only the weight matrices of Linear layers, attention's projections included
+    /// (diffusion_policy's transformer: biases, norms, positional embeddings and
+    /// convolutions are not decayed).
+    LinearWeights,
+}
+
+/// The U-Net's level widths: a list, or a named setting.
+///
+/// In a config: `unet_dims = [32, 64, 128]`, `"small"` (the same: the default, sized for a
+/// 2-core CPU) or `"field"` (256, 512, 1024: diffusion_policy's low-dim `ConditionalUnet1D`,
+/// ~65 M parameters with `step_emb = 256`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UnetDims(pub Vec<usize>);
+
+impl UnetDims {
+    /// The default widths.
+    pub const SMALL: [usize; 3] = [32, 64, 128];
+    /// diffusion_policy's widths.
+    pub const FIELD: [usize; 3] = [256, 512, 1024];
+}
+
+impl Default for UnetDims {
+    fn default() -> Self {
+        UnetDims(Self::SMALL.to_vec())
+    }
+}
+
+impl Serialize for UnetDims {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.0.serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for UnetDims {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = UnetDims;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a list of widths such as [64, 128, 256], \"small\" or \"field\"")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<UnetDims, E> {
+                match v {
+                    "small" => Ok(UnetDims(UnetDims::SMALL.to_vec())),
+                    "field" => Ok(UnetDims(UnetDims::FIELD.to_vec())),
+                    _ => Err(E::custom(format!(
+                        "unknown U-Net size `{v}`: expected \"small\", \"field\" or a list of widths"
+                    ))),
+                }
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut a: A,
+            ) -> Result<UnetDims, A::Error> {
+                let mut v = Vec::new();
+                while let Some(x) = a.next_element::<usize>()? {
+                    v.push(x);
+                }
+                Ok(UnetDims(v))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
 
 /// Settings of BC training (the quick preset by default).
 #[derive(Config, Debug, PartialEq)]
@@ -19,15 +119,34 @@ pub struct BcConfig {
     /// Executed action steps Ta.
     #[config(default = 4)]
     pub act_steps: usize,
-    /// The ε-network: `mlp` (quick presets) or `transformer` (Chi et al.'s obs-as-cond).
+    /// The ε-network: `mlp` (quick presets), `film-mlp` (residual, FiLM in every block),
+    /// `unet` (Chi et al.'s conditional U-Net) or `transformer` (Chi et al.'s obs-as-cond).
     #[config(default = "NetKind::Mlp")]
     pub net: NetKind,
-    /// Hidden width of the MLP ε-net.
+    /// Hidden width of the MLP and FiLM-MLP ε-nets.
     #[config(default = 256)]
     pub hidden: usize,
-    /// Hidden layers of the MLP ε-net.
+    /// Hidden layers of the MLP ε-net; residual blocks of the FiLM MLP.
     #[config(default = 3)]
     pub layers: usize,
+    /// Level widths of the U-Net (`[32, 64, 128]`, `"small"` or `"field"`).
+    #[config(default = "UnetDims::default()")]
+    pub unet_dims: UnetDims,
+    /// Convolution kernel of the U-Net (odd; the field: 5).
+    #[config(default = 5)]
+    pub kernel: usize,
+    /// GroupNorm groups of the U-Net (the field: 8).
+    #[config(default = 8)]
+    pub groups: usize,
+    /// Width of the diffusion-step encoder of the U-Net and FiLM MLP (the field: 256).
+    #[config(default = 128)]
+    pub step_emb: usize,
+    /// What the network predicts: `epsilon` (the noise) or `sample` (x₀).
+    #[config(default = "Prediction::Epsilon")]
+    pub prediction: Prediction,
+    /// Sampler at evaluation: `ddim` (`ddim_steps` steps) or `ddpm` (all T steps).
+    #[config(default = "Sampler::Ddim")]
+    pub sampler: Sampler,
     /// Token width of the transformer ε-net.
     #[config(default = 256)]
     pub width: usize,
@@ -40,6 +159,10 @@ pub struct BcConfig {
     /// Feed-forward width of the transformer (4 × width).
     #[config(default = 1024)]
     pub ff: usize,
+    /// Dropout in the transformer's decoder while training (0: none; Chi et al.: 0.3).
+    /// Reproducible only with `shards = 1`.
+    #[config(default = 0.0)]
+    pub dropout: f64,
     /// Training diffusion steps T.
     #[config(default = 100)]
     pub diffusion_steps: usize,
@@ -61,6 +184,9 @@ pub struct BcConfig {
     /// AdamW weight decay.
     #[config(default = 1e-6)]
     pub weight_decay: f64,
+    /// Which parameters the decay applies to: `all` or `linear-weights`.
+    #[config(default = "DecayScope::All")]
+    pub decay: DecayScope,
     /// Seed of weights, batches and noise.
     #[config(default = 42)]
     pub seed: u64,
@@ -91,9 +217,120 @@ impl BcConfig {
                     .with_width(self.width)
                     .with_heads(self.heads)
                     .with_layers(self.tf_layers)
-                    .with_ff(self.ff),
+                    .with_ff(self.ff)
+                    .with_dropout(self.dropout),
             ),
+            NetKind::FilmMlp => EpsNetConfig::FilmMlp(
+                EpsFilmMlpConfig::new(act_dim, self.horizon, obs_dim, self.obs_steps)
+                    .with_hidden(self.hidden)
+                    .with_blocks(self.layers)
+                    .with_emb_dim(self.step_emb),
+            ),
+            NetKind::Unet => EpsNetConfig::Unet(self.unet_config(obs_dim, act_dim)),
         }
+    }
+
+    fn unet_config(&self, obs_dim: usize, act_dim: usize) -> EpsUnetConfig {
+        EpsUnetConfig::new(
+            act_dim,
+            self.horizon,
+            obs_dim,
+            self.obs_steps,
+            self.unet_dims.0.clone(),
+        )
+        .with_kernel(self.kernel)
+        .with_groups(self.groups)
+        .with_emb_dim(self.step_emb)
+    }
+
+    /// Every rule of these settings that is broken, one message each naming the `bc` key,
+    /// its value and what is allowed; empty when the settings can train. Independent of the
+    /// data's widths. Every entry point checks it before anything is read or generated.
+    pub fn problems(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        let mut positive = |key: &str, v: usize| {
+            if v == 0 {
+                out.push(format!("`bc.{key}` = 0: must be at least 1"));
+            }
+        };
+        positive("steps", self.steps);
+        positive("batch", self.batch);
+        positive("horizon", self.horizon);
+        positive("obs_steps", self.obs_steps);
+        positive("act_steps", self.act_steps);
+        positive("diffusion_steps", self.diffusion_steps);
+        positive("shards", self.shards);
+        if self.sampler == Sampler::Ddim {
+            positive("ddim_steps", self.ddim_steps);
+        }
+        if self.horizon > 0 && self.horizon + 1 < self.obs_steps + self.act_steps {
+            out.push(format!(
+                "`bc.act_steps` = {}: a chunk of horizon {} seen from {} observation steps can execute at most {} steps (Ta ≤ H − To + 1)",
+                self.act_steps,
+                self.horizon,
+                self.obs_steps,
+                (self.horizon + 1).saturating_sub(self.obs_steps)
+            ));
+        }
+        if self.sampler == Sampler::Ddim && self.ddim_steps > self.diffusion_steps {
+            out.push(format!(
+                "`bc.ddim_steps` = {}: at most `bc.diffusion_steps` = {}",
+                self.ddim_steps, self.diffusion_steps
+            ));
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            out.push(format!("`bc.lr` = {}: must be finite and > 0", self.lr));
+        }
+        if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
+            out.push(format!(
+                "`bc.weight_decay` = {}: must be finite and ≥ 0",
+                self.weight_decay
+            ));
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            out.push(format!(
+                "`bc.dropout` = {}: must be in [0, 1)",
+                self.dropout
+            ));
+        }
+        match self.net {
+            NetKind::Mlp | NetKind::FilmMlp => {
+                if self.hidden == 0 {
+                    out.push("`bc.hidden` = 0: must be at least 1".into());
+                }
+                if self.net == NetKind::FilmMlp
+                    && (self.step_emb < 4 || !self.step_emb.is_multiple_of(2))
+                {
+                    out.push(format!(
+                        "`bc.step_emb` = {}: the sinusoidal step embedding needs an even width ≥ 4",
+                        self.step_emb
+                    ));
+                }
+            }
+            NetKind::Transformer => {
+                if self.width == 0 || self.heads == 0 || !self.width.is_multiple_of(self.heads) {
+                    out.push(format!(
+                        "`bc.heads` = {} must divide `bc.width` = {} (both ≥ 1)",
+                        self.heads, self.width
+                    ));
+                }
+                if self.tf_layers == 0 || self.ff == 0 {
+                    out.push(format!(
+                        "`bc.tf_layers` = {}, `bc.ff` = {}: both must be at least 1",
+                        self.tf_layers, self.ff
+                    ));
+                }
+            }
+            NetKind::Unet => out.extend(self.unet_config(1, 1).problems()),
+        }
+        if self.dropout > 0.0 && self.net != NetKind::Transformer {
+            out.push(format!(
+                "`bc.dropout` = {}: only the transformer has dropout (`bc.net` = \"{}\")",
+                self.dropout,
+                self.net.name()
+            ));
+        }
+        out
     }
 }
 
@@ -105,4 +342,21 @@ pub fn lr_at(cfg: &BcConfig, step: usize) -> f64 {
         let p = (step - cfg.warmup) as f64 / (cfg.steps.saturating_sub(cfg.warmup)).max(1) as f64;
         cfg.lr * 0.5 * (1.0 + (std::f64::consts::PI * p.min(1.0)).cos())
     }
+}
+
+/// `#[serde(deserialize_with = …)]` for a [`BcConfig`] read back from a checkpoint or run
+/// file: keys an older version did not write take their defaults, which reproduce what that
+/// version did (ε-prediction, DDIM, no dropout, decay on every parameter), so checkpoints
+/// written before a key existed keep loading.
+pub fn deserialize_lenient<'de, D: serde::Deserializer<'de>>(d: D) -> Result<BcConfig, D::Error> {
+    use serde::de::Error;
+    let written = serde_json::Value::deserialize(d)?;
+    let serde_json::Value::Object(written) = written else {
+        return Err(D::Error::custom("a BC config must be a table of settings"));
+    };
+    let mut base = serde_json::to_value(BcConfig::new()).map_err(D::Error::custom)?;
+    if let serde_json::Value::Object(b) = &mut base {
+        b.extend(written);
+    }
+    serde_json::from_value(base).map_err(D::Error::custom)
 }

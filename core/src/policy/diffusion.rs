@@ -2,6 +2,10 @@
 //!
 //! All randomness (diffusion steps, noise) comes from a ChaCha8 stream on the host, so a
 //! seed gives the same numbers on every backend.
+//!
+//! A network trained with `prediction = "sample"` outputs x̂₀; its loss is ‖x₀ − x̂₀‖² and
+//! everything downstream (samplers, the alignment losses' ε-errors) sees it through
+//! [`AsEpsilon`], as ε̂ = (x_t − √ᾱ_t x̂₀)/√(1 − ᾱ_t), so one code path serves both.
 
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::{RngExt, SeedableRng};
@@ -10,6 +14,7 @@ use rand_distr::{Distribution, StandardNormal};
 
 use burn::optim::GradientsParams;
 
+use super::config::Prediction;
 use super::net::{EpsModel, EpsNet};
 use super::schedule::Schedule;
 use super::shard::{fresh, on_threads, shard_ranges, sum_grads};
@@ -42,7 +47,8 @@ pub fn q_sample(s: &Schedule, x0: Tensor<3>, t: &[usize], eps: Tensor<3>) -> Ten
 }
 
 /// The ε-prediction loss ‖ε − ε_θ(√ᾱ_t x_0 + √(1 − ᾱ_t) ε, t)‖² averaged over elements, with
-/// t uniform in 0 … T−1 per item.
+/// t uniform in 0 … T−1 per item; with [`Prediction::Sample`] the network's output is
+/// compared with x_0 instead (‖x_0 − x̂_0‖², diffusers' `prediction_type = "sample"`).
 ///
 /// Shapes: `x0` `[B, H, A]` (normalised to [−1, 1]), `cond` `[B, To, O]` → scalar `[1]`.
 pub fn ddpm_loss(
@@ -51,17 +57,95 @@ pub fn ddpm_loss(
     x0: Tensor<3>,
     cond: Tensor<3>,
     rng: &mut ChaCha8Rng,
+    prediction: Prediction,
 ) -> Tensor<1> {
     let [b, h, a] = x0.dims();
     let device = x0.device();
     let t: Vec<usize> = (0..b).map(|_| rng.random_range(0..s.len())).collect();
     let eps = normal(rng, [b, h, a], &device);
-    let xt = q_sample(s, x0, &t, eps.clone());
+    let xt = q_sample(s, x0.clone(), &t, eps.clone());
     let pred = model.predict(xt, &t, cond);
-    (pred - eps).powf_scalar(2.0).mean()
+    let target = match prediction {
+        Prediction::Epsilon => eps,
+        Prediction::Sample => x0,
+    };
+    (pred - target).powf_scalar(2.0).mean()
 }
 
-/// [`ddpm_loss`]'s value and its gradient on `model`, from `shards` shards of the batch: the
+/// ε̂ from a predicted x̂₀: (x_t − √ᾱ_t x̂₀)/√(1 − ᾱ_t), per item.
+///
+/// Shapes: `xt`, `x0` `[B, H, A]`, `t` B steps → `[B, H, A]`.
+pub fn eps_from_x0(s: &Schedule, xt: Tensor<3>, t: &[usize], x0: Tensor<3>) -> Tensor<3> {
+    let device = xt.device();
+    let (ca, cb): (Vec<f32>, Vec<f32>) = t
+        .iter()
+        .map(|&ti| {
+            let ab = s.alphas_cumprod[ti];
+            (ab.sqrt() as f32, (1.0 / (1.0 - ab).sqrt()) as f32)
+        })
+        .unzip();
+    (xt - x0 * per_item(ca, &device)) * per_item(cb, &device)
+}
+
+enum Inner<'a> {
+    Borrowed(&'a (dyn EpsModel + Sync + 'a)),
+    Owned(Box<dyn EpsModel + Sync + 'a>),
+}
+
+/// A network seen as an ε-predictor whatever it was trained to predict: its own output for
+/// [`Prediction::Epsilon`], [`eps_from_x0`] of it for [`Prediction::Sample`]. Samplers and
+/// the alignment losses take it, so they need no case of their own.
+pub struct AsEpsilon<'a> {
+    inner: Inner<'a>,
+    schedule: &'a Schedule,
+    prediction: Prediction,
+}
+
+impl<'a> AsEpsilon<'a> {
+    /// `model`, predicting `prediction` under `schedule`.
+    pub fn new(
+        model: &'a (dyn EpsModel + Sync + 'a),
+        schedule: &'a Schedule,
+        prediction: Prediction,
+    ) -> Self {
+        AsEpsilon {
+            inner: Inner::Borrowed(model),
+            schedule,
+            prediction,
+        }
+    }
+
+    fn model(&self) -> &(dyn EpsModel + Sync + 'a) {
+        match &self.inner {
+            Inner::Borrowed(m) => *m,
+            Inner::Owned(m) => &**m,
+        }
+    }
+}
+
+impl EpsModel for AsEpsilon<'_> {
+    fn predict(&self, noisy: Tensor<3>, t: &[usize], cond: Tensor<3>) -> Tensor<3> {
+        match self.prediction {
+            Prediction::Epsilon => self.model().predict(noisy, t, cond),
+            Prediction::Sample => {
+                let x0 = self.model().predict(noisy.clone(), t, cond);
+                eps_from_x0(self.schedule, noisy, t, x0)
+            }
+        }
+    }
+
+    fn split(&self, parts: usize) -> Option<Box<dyn EpsModel + Sync + '_>> {
+        let split = self.model().split(parts)?;
+        Some(Box::new(AsEpsilon {
+            inner: Inner::Owned(split),
+            schedule: self.schedule,
+            prediction: self.prediction,
+        }))
+    }
+}
+
+/// [`ddpm_loss`]'s value and its gradient on `model` (predicting `prediction`), from `shards`
+/// shards of the batch: the
 /// steps and noise drawn from `rng` exactly as `ddpm_loss` draws them, then each shard's rows
 /// forward and backward on a thread of its own with its own autodiff graph, its squared error
 /// summed and divided by the whole batch's element count, so the shards' gradients add up to
@@ -76,10 +160,11 @@ pub fn ddpm_grads(
     cond: Tensor<3>,
     rng: &mut ChaCha8Rng,
     shards: usize,
+    prediction: Prediction,
 ) -> (f32, GradientsParams) {
     let [b, h, a] = x0.dims();
     if shards.min(b) <= 1 {
-        let loss = ddpm_loss(model, s, x0, cond, rng);
+        let loss = ddpm_loss(model, s, x0, cond, rng, prediction);
         let lv = loss.clone().into_scalar::<f32>();
         return (lv, GradientsParams::from_grads(loss.backward(), model));
     }
@@ -103,8 +188,12 @@ pub fn ddpm_grads(
         let x0 = rows(&x0, h * a, [n, h, a]);
         let eps = rows(&eps, h * a, [n, h, a]);
         let cond = rows(&cond, to * o, [n, to, o]);
-        let xt = q_sample(s, x0, &t[r.clone()], eps.clone());
-        let loss = (model.predict(xt, &t[r], cond) - eps)
+        let xt = q_sample(s, x0.clone(), &t[r.clone()], eps.clone());
+        let target = match prediction {
+            Prediction::Epsilon => eps,
+            Prediction::Sample => x0,
+        };
+        let loss = (model.predict(xt, &t[r], cond) - target)
             .powf_scalar(2.0)
             .sum()
             / elems;
@@ -195,6 +284,79 @@ fn ddim_chain(
         let eps = (x - x0.clone() * ab.sqrt() as f32) / (1.0 - ab).sqrt() as f32;
         let ab_prev = ts.get(i + 1).map_or(1.0, |&tp| s.alphas_cumprod[tp]);
         x = x0 * ab_prev.sqrt() as f32 + eps * (1.0 - ab_prev).sqrt() as f32;
+    }
+    x
+}
+
+/// [`sample_ddpm`] with its work split over `shards` threads as [`sample_ddim_sharded`]
+/// splits DDIM's: the starting noise and every step's noise of all rows are drawn first,
+/// in `sample_ddpm`'s order, and each shard of rows runs the chain on its slice of them, so
+/// the result is `sample_ddpm`'s whatever the shard count (tested in
+/// `core/tests/diffusion.rs`).
+///
+/// Shapes: `cond` `[B, To, O]` → `[B, H, A]`.
+pub fn sample_ddpm_sharded(
+    model: &(impl EpsModel + Sync),
+    s: &Schedule,
+    cond: Tensor<3>,
+    shape: (usize, usize),
+    seed: u64,
+    shards: usize,
+) -> Tensor<3> {
+    let [b, _, _] = cond.dims();
+    let rows = shards.min(b).max(1);
+    let split = (shards / rows > 1)
+        .then(|| model.split(shards / rows))
+        .flatten();
+    let (mut rng, x) = start_noise(&cond, shape, seed);
+    let device = cond.device();
+    // Step noise in the chain's order (t = T−1 … 0), where the chain adds noise.
+    let noise: Vec<Option<Tensor<3>>> = (0..s.len())
+        .rev()
+        .map(|t| {
+            (s.ddpm_coefficients(t).2 > 0.0)
+                .then(|| normal(&mut rng, [b, shape.0, shape.1], &device))
+        })
+        .collect();
+    let jobs: Vec<_> = super::shard::shard_ranges(b, rows)
+        .into_iter()
+        .map(|r| {
+            let n: Vec<Option<Tensor<3>>> = noise
+                .iter()
+                .map(|z| z.as_ref().map(|z| z.clone().slice(r.clone())))
+                .collect();
+            (x.clone().slice(r.clone()), cond.clone().slice(r), n)
+        })
+        .collect();
+    let run = |(x, cond, n): (Tensor<3>, Tensor<3>, Vec<Option<Tensor<3>>>)| match &split {
+        Some(m) => ddpm_chain(&**m, s, x, cond, n),
+        None => ddpm_chain(model, s, x, cond, n),
+    };
+    if jobs.len() == 1 {
+        let job = jobs.into_iter().next().expect("one job");
+        return match &split {
+            Some(_) => super::shard::in_pool(|| run(job)),
+            None => run(job),
+        };
+    }
+    Tensor::cat(super::shard::on_threads(jobs, run), 0)
+}
+
+/// The DDPM updates from `x` with the given step noise (one entry per step, t = T−1 … 0).
+fn ddpm_chain(
+    model: &(impl EpsModel + ?Sized),
+    s: &Schedule,
+    mut x: Tensor<3>,
+    cond: Tensor<3>,
+    noise: Vec<Option<Tensor<3>>>,
+) -> Tensor<3> {
+    for (t, z) in (0..s.len()).rev().zip(noise) {
+        let x0 = clipped_x0(model, s, x.clone(), t, cond.clone());
+        let (c0, ct, sigma) = s.ddpm_coefficients(t);
+        x = x0 * c0 as f32 + x * ct as f32;
+        if let Some(z) = z {
+            x = x + z * sigma as f32;
+        }
     }
     x
 }

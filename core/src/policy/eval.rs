@@ -12,7 +12,8 @@ use serde::{Deserialize, Serialize};
 
 use super::bc::DiffusionPolicy;
 use super::config::BcConfig;
-use super::diffusion::sample_ddim_sharded;
+use super::config::Sampler;
+use super::diffusion::{sample_ddim_sharded, sample_ddpm_sharded, AsEpsilon};
 use super::gmm::GmmPolicy;
 use super::schedule::Schedule;
 use super::windows::Normalizer;
@@ -83,15 +84,19 @@ impl ChunkPolicy for DiffusionPolicy {
         let s = Schedule::squared_cosine(self.config.diffusion_steps);
         let shape = (self.config.horizon, self.act_dim);
         let shards = super::shard::sampling_shards();
-        sample_ddim_sharded(
-            &self.model,
-            &s,
-            cond,
-            shape,
-            self.config.ddim_steps,
-            seed,
-            shards,
-        )
+        let model = AsEpsilon::new(&self.model, &s, self.config.prediction);
+        match self.config.sampler {
+            Sampler::Ddim => sample_ddim_sharded(
+                &model,
+                &s,
+                cond,
+                shape,
+                self.config.ddim_steps,
+                seed,
+                shards,
+            ),
+            Sampler::Ddpm => sample_ddpm_sharded(&model, &s, cond, shape, seed, shards),
+        }
     }
 }
 

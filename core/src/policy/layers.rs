@@ -53,3 +53,58 @@ pub fn init_seeded<M: Module>(device: &Device, seed: u64, init: impl FnOnce() ->
     m.visit(&mut Touch);
     m
 }
+
+/// The diffusion-step encoder of Chi et al.'s U-Net (and of the FiLM MLP): the sinusoidal
+/// embedding of width `dim`, then Linear(dim, 4·dim), Mish, Linear(4·dim, dim).
+#[derive(Module, Debug)]
+pub struct StepEncoder {
+    up: burn::nn::Linear,
+    down: burn::nn::Linear,
+    dim: usize,
+}
+
+impl StepEncoder {
+    /// A new encoder of width `dim` on `device`.
+    pub fn new(dim: usize, device: &Device) -> Self {
+        StepEncoder {
+            up: burn::nn::LinearConfig::new(dim, 4 * dim).init(device),
+            down: burn::nn::LinearConfig::new(4 * dim, dim).init(device),
+            dim,
+        }
+    }
+
+    /// Shapes: `t` B diffusion steps → `[B, dim]`.
+    pub fn forward(&self, t: &[usize], device: &Device) -> Tensor<2> {
+        let e = step_embedding(t, self.dim, device);
+        self.down
+            .forward(super::activation::mish(self.up.forward(e)))
+    }
+}
+
+/// Feature-wise linear modulation (Perez et al. 2018) as Chi et al.'s residual blocks do it
+/// with `cond_predict_scale`: Mish, then one Linear from the condition to a per-channel
+/// scale and bias, applied as `scale · h + bias`.
+#[derive(Module, Debug)]
+pub struct Film {
+    proj: burn::nn::Linear,
+    channels: usize,
+}
+
+impl Film {
+    /// A new modulation of `channels` channels from a `cond_dim`-wide condition.
+    pub fn new(cond_dim: usize, channels: usize, device: &Device) -> Self {
+        Film {
+            proj: burn::nn::LinearConfig::new(cond_dim, 2 * channels).init(device),
+            channels,
+        }
+    }
+
+    /// The scale and bias, each `[B, channels]`.
+    ///
+    /// Shapes: `cond` `[B, cond_dim]` → (`[B, C]`, `[B, C]`).
+    pub fn scale_bias(&self, cond: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+        let sb = self.proj.forward(super::activation::mish(cond));
+        let c = self.channels;
+        (sb.clone().narrow(1, 0, c), sb.narrow(1, c, c))
+    }
+}

@@ -1,13 +1,16 @@
-//! The ε-network of a diffusion policy: the quick MLP or the obs-as-cond transformer, one
-//! module type so training, checkpoints and sampling need no special cases.
+//! The ε-network of a diffusion policy: the quick MLP, the FiLM MLP, the 1-D U-Net or the
+//! obs-as-cond transformer, one module type so training, checkpoints and sampling need no
+//! special cases.
 
 use burn::module::Module;
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
+use super::film_mlp::{EpsFilmMlp, EpsFilmMlpConfig};
 use super::layers::init_seeded;
 use super::mlp::{EpsMlp, EpsMlpConfig};
 use super::transformer::{EpsTransformer, EpsTransformerConfig, SplitTransformer};
+use super::unet::{EpsUnet, EpsUnetConfig};
 
 /// Anything that predicts the noise of a noisy action chunk.
 pub trait EpsModel {
@@ -25,6 +28,18 @@ pub trait EpsModel {
 }
 
 impl EpsModel for EpsMlp {
+    fn predict(&self, noisy: Tensor<3>, t: &[usize], cond: Tensor<3>) -> Tensor<3> {
+        self.forward(noisy, t, cond)
+    }
+}
+
+impl EpsModel for EpsFilmMlp {
+    fn predict(&self, noisy: Tensor<3>, t: &[usize], cond: Tensor<3>) -> Tensor<3> {
+        self.forward(noisy, t, cond)
+    }
+}
+
+impl EpsModel for EpsUnet {
     fn predict(&self, noisy: Tensor<3>, t: &[usize], cond: Tensor<3>) -> Tensor<3> {
         self.forward(noisy, t, cond)
     }
@@ -48,13 +63,33 @@ impl EpsModel for SplitTransformer<'_> {
 
 /// Which ε-network a policy uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "kebab-case")]
 pub enum NetKind {
-    /// [`EpsMlp`]: fast, for quick presets.
+    /// [`EpsMlp`]: fast, for quick presets; sees the observations once, at its input.
     #[default]
     Mlp,
     /// [`EpsTransformer`]: Chi et al.'s transformer, obs-as-cond.
     Transformer,
+    /// [`EpsFilmMlp`]: a residual MLP with LayerNorm, FiLM-conditioned in every block.
+    FilmMlp,
+    /// [`EpsUnet`]: Chi et al.'s conditional 1-D temporal U-Net (diffusion_policy's
+    /// low-dim default).
+    Unet,
+}
+
+impl NetKind {
+    /// The names `net` accepts, as a user writes them.
+    pub const NAMES: &'static str = "mlp, film-mlp, unet or transformer";
+
+    /// The name as a config writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            NetKind::Mlp => "mlp",
+            NetKind::Transformer => "transformer",
+            NetKind::FilmMlp => "film-mlp",
+            NetKind::Unet => "unet",
+        }
+    }
 }
 
 impl std::str::FromStr for NetKind {
@@ -63,8 +98,11 @@ impl std::str::FromStr for NetKind {
         match s {
             "mlp" => Ok(NetKind::Mlp),
             "transformer" => Ok(NetKind::Transformer),
+            "film-mlp" => Ok(NetKind::FilmMlp),
+            "unet" => Ok(NetKind::Unet),
             _ => Err(format!(
-                "unknown network `{s}`: expected mlp or transformer"
+                "unknown network `{s}`: expected {}",
+                NetKind::NAMES
             )),
         }
     }
@@ -79,6 +117,10 @@ pub enum EpsNet {
     Mlp(EpsMlp),
     /// The transformer.
     Transformer(EpsTransformer),
+    /// The FiLM MLP.
+    FilmMlp(EpsFilmMlp),
+    /// The U-Net.
+    Unet(EpsUnet),
 }
 
 impl EpsModel for EpsNet {
@@ -86,12 +128,14 @@ impl EpsModel for EpsNet {
         match self {
             EpsNet::Mlp(m) => m.forward(noisy, t, cond),
             EpsNet::Transformer(m) => m.forward(noisy, t, cond),
+            EpsNet::FilmMlp(m) => m.forward(noisy, t, cond),
+            EpsNet::Unet(m) => m.forward(noisy, t, cond),
         }
     }
 
     fn split(&self, parts: usize) -> Option<Box<dyn EpsModel + Sync + '_>> {
         match self {
-            EpsNet::Mlp(_) => None,
+            EpsNet::Mlp(_) | EpsNet::FilmMlp(_) | EpsNet::Unet(_) => None,
             EpsNet::Transformer(m) => EpsModel::split(m, parts),
         }
     }
@@ -104,6 +148,10 @@ pub enum EpsNetConfig {
     Mlp(EpsMlpConfig),
     /// Transformer settings.
     Transformer(EpsTransformerConfig),
+    /// FiLM MLP settings.
+    FilmMlp(EpsFilmMlpConfig),
+    /// U-Net settings.
+    Unet(EpsUnetConfig),
 }
 
 impl EpsNetConfig {
@@ -112,6 +160,8 @@ impl EpsNetConfig {
         match self {
             EpsNetConfig::Mlp(c) => EpsNet::Mlp(c.init(device)),
             EpsNetConfig::Transformer(c) => EpsNet::Transformer(c.init(device)),
+            EpsNetConfig::FilmMlp(c) => EpsNet::FilmMlp(c.init(device)),
+            EpsNetConfig::Unet(c) => EpsNet::Unet(c.init(device)),
         }
     }
 

@@ -10,9 +10,11 @@
 //!   self-attention over action tokens; action token t sees the step token and observations
 //!   0 … t (Chi et al.'s memory mask); a final layer norm and a linear head.
 //!
-//! Dropout is fixed at 0 (Chi et al. use 0.3 on attention for low-dim tasks): burn draws
-//! dropout masks from its global RNG, which would make training depend on thread timing and
-//! break exact `--resume`.
+//! Dropout is 0 by default (`bc.dropout`; Chi et al. use 0.3 on attention for low-dim
+//! tasks and 0.1 on embeddings): burn draws dropout masks from its global RNG, so with
+//! dropout > 0 a run is reproducible only with `bc.shards = 1`, where the trainer seeds
+//! that RNG from the step's seed before each step (several shards draw from it in thread
+//! order).
 
 use super::activation::mish;
 use burn::config::Config;
@@ -49,6 +51,9 @@ pub struct EpsTransformerConfig {
     /// Feed-forward width (Chi et al.: 4 × width).
     #[config(default = 1024)]
     pub ff: usize,
+    /// Dropout of the decoder layers while training (Chi et al.'s low-dim setting: 0.3).
+    #[config(default = 0.0)]
+    pub dropout: f64,
 }
 
 /// An ε-prediction transformer (obs-as-cond).
@@ -83,7 +88,7 @@ impl EpsTransformerConfig {
             cond_in: LinearConfig::new(d, 4 * d).init(device),
             cond_out: LinearConfig::new(4 * d, d).init(device),
             decoder: TransformerDecoderConfig::new(d, self.ff, self.heads, self.layers)
-                .with_dropout(0.0)
+                .with_dropout(self.dropout)
                 .with_norm_first(true)
                 .init(device),
             norm: LayerNormConfig::new(d).init(device),

@@ -69,6 +69,7 @@ pub struct Metric {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct GmmMeta {
     version: u32,
+    #[serde(deserialize_with = "crate::policy::config::deserialize_lenient")]
     config: BcConfig,
     components: usize,
     obs_norm: Normalizer,
@@ -79,6 +80,7 @@ struct GmmMeta {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct PolicyMeta {
     version: u32,
+    #[serde(deserialize_with = "crate::policy::config::deserialize_lenient")]
     config: BcConfig,
     obs_dim: usize,
     act_dim: usize,

@@ -225,6 +225,10 @@ impl TrainConfig {
                 env.d4rl_name()
             ));
         }
+        let bc = self.bc.problems();
+        if !bc.is_empty() {
+            return Err(bc.join("; "));
+        }
         self.align.check()
     }
 }
