@@ -431,6 +431,43 @@ fn cases() -> Vec<Case> {
             "integer `-5`",
         ),
         toml_case("config_infinite_bc_lr", "lr = inf\n", BC, "`lr` = inf"),
+        // The field's ε-nets (issue 39): refused before any training, naming key and values.
+        toml_case(
+            "bc_unknown_net",
+            "net = \"resnet\"\n",
+            BC,
+            "unknown variant `resnet`, expected one of `mlp`, `transformer`, `film-mlp`, `unet`",
+        ),
+        toml_case(
+            "bc_unet_horizon_not_halvable",
+            "net = \"unet\"\nhorizon = 6\nact_steps = 4\n",
+            BC,
+            "`bc.horizon` = 6: a U-Net of 3 levels",
+        ),
+        toml_case(
+            "bc_unet_groups_do_not_divide",
+            "net = \"unet\"\nunet_dims = [24, 48]\ngroups = 5\n",
+            BC,
+            "`bc.groups` = 5 does not divide the width 24",
+        ),
+        toml_case(
+            "bc_unknown_unet_size",
+            "net = \"unet\"\nunet_dims = \"large\"\n",
+            BC,
+            "unknown U-Net size `large`",
+        ),
+        toml_case(
+            "bc_chunk_cannot_execute",
+            "horizon = 8\nact_steps = 99\n",
+            BC,
+            "`bc.act_steps` = 99",
+        ),
+        toml_case(
+            "train_unet_even_kernel",
+            "[data]\nenv = \"hopper\"\n[bc]\nnet = \"unet\"\nkernel = 4\n",
+            TRAIN,
+            "`bc.kernel` = 4",
+        ),
         toml_case(
             "experiment_unknown_method",
             "methods = [\"diff-uapa\", \"nope\"]\n[data]\nenv = \"hopper\"\n",

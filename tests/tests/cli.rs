@@ -621,6 +621,144 @@ fn bc_resume_continues_a_stopped_run_exactly() {
 }
 
 /// Writes `<dir>/exp.toml`: the quick preset as a 2 methods × 2 seeds grid.
+/// The field's ε-nets from `uapa bc` (issue 39): a U-Net and a FiLM MLP train, write a
+/// learning curve (held-out loss, training CPU time), resume mid-curve to the same points,
+/// load in `uapa eval`, and `uapa report` draws the curves of a folder of runs.
+#[test]
+fn bc_learning_curves_of_the_field_nets_resume_and_are_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("h.hdf5");
+    generate_hopper_medium(&ds, "42");
+    let cfg = dir.path().join("unet.toml");
+    std::fs::write(
+        &cfg,
+        "net = \"unet\"\nunet_dims = [8, 16]\ngroups = 4\nstep_emb = 16\nbatch = 32\nsteps = 20\nwarmup = 2\n",
+    )
+    .unwrap();
+    let curves = dir.path().join("curves");
+    let base = |out: &std::path::Path| -> Vec<String> {
+        [
+            "bc",
+            "--dataset",
+            ds.to_str().unwrap(),
+            "--env",
+            "hopper",
+            "--eval-episodes",
+            "0",
+            "--eval-every",
+            "10",
+            "--curve-episodes",
+            "2",
+            "--holdout-episodes",
+            "3",
+            "--checkpoint-every",
+            "5",
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let go = |args: Vec<String>| {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = run(&a);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        o
+    };
+    let unet = curves.join("unet");
+    let mut a = base(&unet);
+    a.extend(["--config".into(), cfg.to_str().unwrap().into()]);
+    let o = go(a);
+    assert!(
+        text(&o.stdout).contains("curve: step 20: return"),
+        "{}",
+        text(&o.stdout)
+    );
+    let points = |d: &std::path::Path| -> Vec<serde_json::Value> {
+        std::fs::read_to_string(d.join("curve.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
+    };
+    let p = points(&unet);
+    assert_eq!(p.len(), 2);
+    assert_eq!(
+        (p[0]["step"].as_u64(), p[1]["step"].as_u64()),
+        (Some(10), Some(20))
+    );
+    assert_eq!(p[1]["loss_on"], "held-out");
+    assert!(p[1]["train_cpu_s"].as_f64().unwrap() > 0.0);
+    assert!(p[1]["train_wall_s"].as_f64().unwrap() >= p[0]["train_wall_s"].as_f64().unwrap());
+    assert_eq!(p[1]["episodes"], 2);
+    // The FiLM MLP, stopped between the curve's points and resumed: the same points.
+    let film = |name: &str| {
+        let mut a = base(&curves.join(name));
+        a.extend(["--net", "film-mlp", "--steps", "20"].map(String::from));
+        a
+    };
+    go(film("film"));
+    let mut stopped = film("film-resumed");
+    stopped.extend(["--stop-after", "13"].map(String::from));
+    go(stopped);
+    assert_eq!(points(&curves.join("film-resumed")).len(), 1);
+    let mut resumed = film("film-resumed");
+    resumed.push("--resume".into());
+    let o = go(resumed);
+    assert!(
+        text(&o.stdout).contains("resuming at step 13 of 20"),
+        "{}",
+        text(&o.stdout)
+    );
+    let strip = |v: Vec<serde_json::Value>| -> Vec<(u64, String, String)> {
+        v.iter()
+            .map(|p| {
+                (
+                    p["step"].as_u64().unwrap(),
+                    p["mean_return"].to_string(),
+                    p["loss"].to_string(),
+                )
+            })
+            .collect()
+    };
+    assert_eq!(
+        strip(points(&curves.join("film"))),
+        strip(points(&curves.join("film-resumed")))
+    );
+    let o = run(&[
+        "eval",
+        unet.to_str().unwrap(),
+        "--env",
+        "hopper",
+        "--episodes",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let rep = dir.path().join("report");
+    let o = run(&[
+        "report",
+        curves.to_str().unwrap(),
+        "--formats",
+        "svg",
+        "--out",
+        rep.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("BC learning curves: 3 runs"),
+        "{}",
+        text(&o.stdout)
+    );
+    for f in ["curve_steps.svg", "curve_cpu.svg", "curve_loss.svg"] {
+        assert!(rep.join("figures").join(f).is_file(), "{f}");
+    }
+    let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
+    assert!(
+        md.contains("| unet | 20 |") && md.contains("held-out"),
+        "{md}"
+    );
+}
+
 fn quick_grid(dir: &std::path::Path) -> PathBuf {
     let base = std::fs::read_to_string(repo().join("presets/quick.toml")).unwrap();
     let cfg = dir.join("exp.toml");

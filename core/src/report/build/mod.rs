@@ -1,7 +1,9 @@
-//! Building a [`Report`] from an experiment folder, an alignment run or a preference set:
-//! one module per input ([`experiment()`], [`run()`], [`prefs()`]), the pieces they share in
-//! `parts`, a study's differences and instruments in `study`.
+//! Building a [`Report`] from an experiment folder, an alignment run, BC learning curves or
+//! a preference set: one module per input ([`experiment()`], [`run()`], [`bc::curves`],
+//! [`prefs()`]), the pieces they share in `parts`, a study's differences and instruments in
+//! `study`.
 
+pub mod bc;
 mod experiment;
 mod parts;
 mod prefs;
@@ -23,6 +25,8 @@ pub enum Input {
     Experiment(PathBuf),
     /// An `uapa train` run directory.
     Run(PathBuf),
+    /// `uapa bc` runs with learning curves: one run, or the runs directly under a folder.
+    Curves(Vec<PathBuf>),
     /// Label files or a preference set.
     Prefs(PathBuf),
 }
@@ -33,6 +37,10 @@ pub fn detect(path: &Path) -> Result<Input, ReportError> {
         Ok(Input::Experiment(path.into()))
     } else if path.join("results.json").is_file() && path.join("rounds").is_dir() {
         Ok(Input::Run(path.into()))
+    } else if bc::is_curve_run(path) {
+        Ok(Input::Curves(vec![path.into()]))
+    } else if path.is_dir() && !bc::curve_runs_under(path).is_empty() {
+        Ok(Input::Curves(bc::curve_runs_under(path)))
     } else if path.exists() {
         Ok(Input::Prefs(path.into()))
     } else {
@@ -48,6 +56,7 @@ pub fn build(input: &Input, dataset: Option<&Path>) -> Result<Report, ReportErro
     match input {
         Input::Experiment(d) => experiment(d),
         Input::Run(d) => run(d),
+        Input::Curves(d) => bc::curves(d),
         Input::Prefs(p) => prefs(p, dataset),
     }
 }
