@@ -301,6 +301,66 @@ fn groups_and_training_screens() {
     insta::assert_snapshot!("training_large", render(app, 140, 40));
 }
 
+/// A BC run followed while it writes its learning curve (`uapa bc --eval-every`): the
+/// training screen draws success against steps and lists the points, newest first.
+#[test]
+fn training_screen_draws_a_bc_learning_curve() {
+    use uapa_core::policy::curve::CurvePoint;
+    let mut f = fixture();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("bc-can");
+    let run = RunDir::create(&dir).unwrap();
+    for step in (0..300).step_by(10) {
+        run.append_metric(&Metric {
+            step,
+            round: 0,
+            loss: 1.0 / (1.0 + step as f64 / 50.0),
+            lr: 1e-3,
+            steps_per_s: 20.0,
+            terms: Default::default(),
+        })
+        .unwrap();
+    }
+    run.write_status(&Status {
+        phase: "train".into(),
+        step: 300,
+        of: 400,
+        finished: false,
+    })
+    .unwrap();
+    let mut text = String::new();
+    for (k, success) in [(100, 0.12), (200, 0.3), (300, 0.42)] {
+        let p = CurvePoint {
+            step: k,
+            train_wall_s: k as f64 * 0.05,
+            train_cpu_s: k as f64 * 0.1,
+            episodes: 50,
+            success: Some(success),
+            at_least: Vec::new(),
+            mean_return: 100.0 * success,
+            std_return: 10.0,
+            normalised: 100.0 * success,
+            loss: 0.05 + 10.0 / k as f64,
+            loss_on: "held-out".into(),
+        };
+        text.push_str(&serde_json::to_string(&p).unwrap());
+        text.push('\n');
+    }
+    std::fs::write(dir.join("curve.jsonl"), text).unwrap();
+    let mut view = RunView::new(&dir);
+    view.refresh();
+    assert_eq!(view.curve.len(), 3);
+    f.app.ws.run = Some(view);
+    f.app.update(Action::Show(Screen::Training));
+    let screen = render(&f.app, 100, 30);
+    assert!(
+        screen.contains("learning curve: success % per step"),
+        "{screen}"
+    );
+    assert!(screen.contains("42.0"), "{screen}");
+    insta::assert_snapshot!("training_bc_curve", screen);
+}
+
 #[test]
 fn label_screen_votes_update_posteriors_and_file() {
     let mut f = fixture();

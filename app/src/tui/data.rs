@@ -329,6 +329,8 @@ pub struct RunView {
     pub evals: Vec<EvalSummary>,
     /// Per-round instruments (label flip rate, prior quality, Ā).
     pub quality: Vec<uapa_core::align::quality::RoundQuality>,
+    /// The learning curve of a BC run (`uapa bc --eval-every`), empty otherwise.
+    pub curve: Vec<uapa_core::policy::curve::CurvePoint>,
     tail: MetricsTail,
     rounds_seen: Option<(usize, bool)>,
 }
@@ -353,6 +355,9 @@ impl RunView {
         self.status = follow::read_status(&self.dir).or(self.status.take());
         self.evals = follow::round_evals(&self.dir);
         self.quality = follow::round_qualities(&self.dir);
+        // A few lines, one per evaluation: cheap to read every tick.
+        self.curve =
+            uapa_core::policy::curve::read_curve(&self.dir.join("curve.jsonl"), usize::MAX);
         // config.toml, results.json and the round files change only when a round ends or
         // the run finishes: read them then, not every tick.
         let seen = (

@@ -12,6 +12,7 @@ pub mod data;
 pub mod draw;
 pub mod keys;
 pub mod screens;
+pub mod training;
 pub mod ui;
 pub mod view;
 
