@@ -6,7 +6,8 @@ shapes and sizes. Prints one JSON line {"workload", "times", "flops"} like the R
     .deps/venv-bench/bin/python scripts/bench_python.py --list
     .deps/venv-bench/bin/python scripts/bench_python.py WORKLOAD REPS [--data DIR] [--warmup N]
 
-The networks follow core/src/policy/{mlp,transformer}.rs layer for layer; the alignment
+The networks follow core/src/policy/{mlp,transformer}.rs layer for layer (the U-Net and
+FiLM MLP are scripts/net_vectors.py's, which the golden tests check against uapa's); the alignment
 step follows core/src/align/train.rs (Diff-UAPA, count priors Beta(2, 1.5), α = 0.01,
 γ = 0.99, Ā by EMA with ρ = 0.1, AdamW lr 1e-4 without weight decay).
 """
@@ -150,10 +151,21 @@ def align_job(net, pairs):
     return step, 4 * fwd * 2 * pairs * WINDOWS
 
 
-def bc_job():
+def field_net(name):
+    """The U-Net or FiLM MLP at uapa's `[bc]` defaults, from the PyTorch modules the golden
+    vectors are made with (scripts/net_vectors.py)."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import net_vectors as nv
+    if "unet" in name:
+        return nv.Unet(A, O, TO, [32, 64, 128], k=5, groups=8, emb=128)
+    return nv.FilmMlp(A, H, O, TO, hidden=256, blocks=3, emb=128)
+
+
+def bc_job(net="tf"):
     torch, _, EpsTransformer = torch_parts()
     torch.manual_seed(1)
-    model = EpsTransformer()
+    model = EpsTransformer() if net == "tf" else field_net(net)
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
     gen = torch.Generator().manual_seed(2)
     b = 256
@@ -170,13 +182,13 @@ def bc_job():
         loss.backward()
         opt.step()
 
-    return step, 3 * transformer_flops() * b
+    return step, (3 * transformer_flops() * b if net == "tf" else None)
 
 
 def sample_job(net, batch):
     torch, EpsMlp, EpsTransformer = torch_parts()
     torch.manual_seed(1)
-    model = (EpsMlp() if net == "mlp" else EpsTransformer()).eval()
+    model = {"mlp": EpsMlp, "tf": EpsTransformer}.get(net, lambda: field_net(net))().eval()
     ab = squared_cosine()
     ts = list(range(90, -1, -10))
     cond = torch.full((batch, TO, O), 0.1)
@@ -194,8 +206,8 @@ def sample_job(net, batch):
                 x = x0 * math.sqrt(a_prev) + eps * math.sqrt(1 - a_prev)
             return x.numpy()
 
-    fwd = mlp_flops() if net == "mlp" else transformer_flops()
-    return run, 10 * batch * fwd
+    fwd = {"mlp": mlp_flops, "tf": transformer_flops}.get(net)
+    return run, (10 * batch * fwd() if fwd else None)
 
 
 def mlp_flops():
@@ -313,6 +325,12 @@ JOBS = {
     "quick_step": lambda d: align_job("mlp", 32),
     "medium_step": lambda d: align_job("tf", 8),
     "bc_step": lambda d: bc_job(),
+    "bc_step_unet": lambda d: bc_job("unet"),
+    "bc_step_film": lambda d: bc_job("film"),
+    "sample_unet_b1": lambda d: sample_job("unet", 1),
+    "sample_unet_b64": lambda d: sample_job("unet", 64),
+    "sample_film_b1": lambda d: sample_job("film", 1),
+    "sample_film_b64": lambda d: sample_job("film", 64),
     "sample_mlp_b1": lambda d: sample_job("mlp", 1),
     "sample_mlp_b64": lambda d: sample_job("mlp", 64),
     "sample_tf_b1": lambda d: sample_job("tf", 1),

@@ -39,10 +39,16 @@ const WORKLOADS: &[&str] = &[
     "quick_step",
     "medium_step",
     "bc_step",
+    "bc_step_unet",
+    "bc_step_film",
     "sample_mlp_b1",
     "sample_mlp_b64",
     "sample_tf_b1",
     "sample_tf_b64",
+    "sample_unet_b1",
+    "sample_unet_b64",
+    "sample_film_b1",
+    "sample_film_b64",
     "diagnostics_1m",
     "load_1m",
     "rollout_halfcheetah",
@@ -65,6 +71,18 @@ fn mlp() -> EpsNetConfig {
     EpsNetConfig::Mlp(EpsMlpConfig::new(A, H, O, TO))
 }
 
+/// The U-Net and FiLM MLP at their `[bc]` defaults (scripts/bench_python.py builds the same
+/// from scripts/net_vectors.py's PyTorch modules).
+fn field_net(name: &str) -> EpsNetConfig {
+    let cfg = BcConfig::new().with_horizon(H).with_obs_steps(TO);
+    let cfg = if name.contains("unet") {
+        cfg.with_net(NetKind::Unet)
+    } else {
+        cfg.with_net(NetKind::FilmMlp)
+    };
+    cfg.net_config(O, A)
+}
+
 /// One repetition of a workload, and its FLOPs where counted.
 type Job = (Box<dyn FnMut()>, Option<f64>);
 
@@ -85,9 +103,17 @@ fn job(name: &str, data: &Path) -> Result<Job, String> {
                 Some(f),
             )
         }
-        "bc_step" => {
+        "bc_step" | "bc_step_unet" | "bc_step_film" => {
             let device = uapa_core::policy::backend::train_device();
-            let mut model = transformer().init_seeded(&device, 1);
+            let (net, f) = if name == "bc_step" {
+                (
+                    transformer(),
+                    Some(flops::step(flops::transformer_forward(), 256, false)),
+                )
+            } else {
+                (field_net(name), None)
+            };
+            let mut model = net.init_seeded(&device, 1);
             let mut opt = AdamWConfig::new().init();
             let mut rng = ChaCha8Rng::seed_from_u64(2);
             let b = 256;
@@ -108,14 +134,16 @@ fn job(name: &str, data: &Path) -> Result<Job, String> {
                     );
                     model = opt.step(1e-4, model.clone(), grads);
                 }),
-                Some(flops::step(flops::transformer_forward(), b, false)),
+                f,
             )
         }
         n if n.starts_with("sample_") => {
             let (cfg, fwd) = if n.contains("_mlp_") {
-                (mlp(), flops::mlp_forward())
+                (mlp(), Some(flops::mlp_forward()))
+            } else if n.contains("_tf_") {
+                (transformer(), Some(flops::transformer_forward()))
             } else {
-                (transformer(), flops::transformer_forward())
+                (field_net(n), None)
             };
             let batch: usize = n
                 .rsplit("_b")
@@ -135,7 +163,7 @@ fn job(name: &str, data: &Path) -> Result<Job, String> {
                     let x = sample_ddim_sharded(&net, &s, cond.clone(), (H, A), 10, 3, shards);
                     black_box(x.into_data());
                 }),
-                Some(10.0 * batch as f64 * fwd),
+                fwd.map(|f| 10.0 * batch as f64 * f),
             )
         }
         "diagnostics_1m" => {
