@@ -759,6 +759,70 @@ fn bc_learning_curves_of_the_field_nets_resume_and_are_reported() {
     );
 }
 
+/// The field's ε-nets through the whole pipeline (issue 39): `uapa train` aligns an
+/// x₀-predicting FiLM-MLP reference (alignment sees it in ε-space), and `uapa experiment`
+/// runs a cell on a U-Net reference sampled by DDPM.
+#[test]
+fn train_and_experiment_align_the_field_nets() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(repo().join("presets/quick.toml")).unwrap();
+    let bc = "[bc]\nhidden = 64\nlayers = 2\nsteps = 150\nwarmup = 15\nbatch = 128\n";
+    assert!(base.contains(bc), "quick.toml's [bc] moved");
+    let film = dir.path().join("film.toml");
+    std::fs::write(
+        &film,
+        base.replace(
+            bc,
+            "[bc]\nnet = \"film-mlp\"\nprediction = \"sample\"\nhidden = 32\nlayers = 2\nstep_emb = 16\nsteps = 60\nwarmup = 6\nbatch = 64\n",
+        ),
+    )
+    .unwrap();
+    let out = dir.path().join("film-run");
+    let o = run(&[
+        "train",
+        "--config",
+        film.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let res: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("results.json")).unwrap()).unwrap();
+    assert!(res["returns"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|r| r.as_f64().unwrap().is_finite()));
+    let cfg = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(
+        cfg.contains("net = \"film-mlp\"") && cfg.contains("prediction = \"sample\""),
+        "{cfg}"
+    );
+    let unet = dir.path().join("unet.toml");
+    std::fs::write(
+        &unet,
+        format!(
+            "methods = [\"diff-uapa\"]\nseeds = [42]\n{}",
+            base.replace(
+                bc,
+                "[bc]\nnet = \"unet\"\nsampler = \"ddpm\"\ndiffusion_steps = 20\nunet_dims = [8, 16]\ngroups = 4\nstep_emb = 16\nsteps = 40\nwarmup = 4\nbatch = 64\n",
+            )
+        ),
+    )
+    .unwrap();
+    let exp = dir.path().join("exp");
+    let o = run(&[
+        "experiment",
+        "--config",
+        unet.to_str().unwrap(),
+        "--out",
+        exp.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let md = std::fs::read_to_string(exp.join("results.md")).unwrap();
+    assert!(md.contains("| diff-uapa |"), "{md}");
+}
+
 fn quick_grid(dir: &std::path::Path) -> PathBuf {
     let base = std::fs::read_to_string(repo().join("presets/quick.toml")).unwrap();
     let cfg = dir.join("exp.toml");
@@ -884,7 +948,13 @@ fn experiment_runs_a_grid_and_skips_finished_cells() {
     let labels = std::fs::read_dir(out.join("shared"))
         .unwrap()
         .map(|e| e.unwrap().path())
-        .find(|p| p.extension().is_some_and(|x| x == "json"))
+        // By name: shared/ also holds the reference's cached evaluation (refeval-*.json),
+        // and read_dir's order changes with the cache keys' hashes.
+        .find(|p| {
+            p.extension().is_some_and(|x| x == "json")
+                && p.file_name()
+                    .is_some_and(|n| n.to_string_lossy().starts_with("labels-"))
+        })
         .expect("shared labels");
     let original = std::fs::read(&labels).unwrap();
     let mut v: serde_json::Value = serde_json::from_slice(&original).unwrap();
