@@ -526,3 +526,37 @@ fn new_nets_save_and_load_and_a_mismatched_checkpoint_is_refused() {
         .to_string();
     assert!(e.contains("final.bpk") && e.contains("do not match"), "{e}");
 }
+
+/// Transformer dropout (`bc.dropout`): with one shard the per-step seeding makes a run
+/// reproducible, the masks change the losses, and the finished (inference) policy applies
+/// none: its chunks are a deterministic function of the weights.
+#[test]
+fn transformer_dropout_is_reproducible_with_one_shard() {
+    use uapa_core::envs::datasets::DatasetKind;
+    use uapa_core::policy::bc::Trainer;
+    use uapa_core::policy::eval::ChunkPolicy;
+    let store = common::hopper(DatasetKind::Medium, 600, 5);
+    let cfg = small(NetKind::Transformer)
+        .with_width(16)
+        .with_heads(2)
+        .with_tf_layers(1)
+        .with_ff(32);
+    let losses = |c: &BcConfig| {
+        let mut t = Trainer::new(&store, c);
+        let l: Vec<f32> = (0..6).map(|_| t.step()).collect();
+        (l, t.finish())
+    };
+    let with = cfg.clone().with_dropout(0.3);
+    assert!(with.problems().is_empty(), "{:?}", with.problems());
+    let (a, pa) = losses(&with);
+    let (b, _) = losses(&with);
+    let (c, _) = losses(&cfg);
+    assert_eq!(a, b, "the same seed, the same masks");
+    assert_ne!(a, c, "dropout changes the training losses");
+    let cond = Tensor::<3>::zeros([2, cfg.obs_steps, store.obs_dim()], &Device::flex());
+    assert_eq!(
+        vals(pa.sample_chunk(cond.clone(), 1)),
+        vals(pa.sample_chunk(cond, 1)),
+        "no dropout at inference"
+    );
+}
