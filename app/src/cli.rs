@@ -392,6 +392,10 @@ pub struct BcArgs {
     /// ε-network: mlp, film-mlp, unet or transformer [config: net; default mlp].
     #[arg(long)]
     pub net: Option<String>,
+    /// What the network predicts: epsilon or sample (x₀) [config: prediction; default
+    /// epsilon].
+    #[arg(long)]
+    pub prediction: Option<String>,
     /// Optimiser steps [config: steps; default 2000].
     #[arg(long)]
     pub steps: Option<usize>,

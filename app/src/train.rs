@@ -317,6 +317,13 @@ fn bc_config(a: &BcArgs) -> Result<BcConfig> {
     if let Some(n) = &a.net {
         cfg.net = n.parse().map_err(|e: String| anyhow!("--net: {e}"))?;
     }
+    if let Some(p) = &a.prediction {
+        cfg.prediction = match p.as_str() {
+            "epsilon" => uapa_core::policy::config::Prediction::Epsilon,
+            "sample" => uapa_core::policy::config::Prediction::Sample,
+            _ => bail!("--prediction {p:?}: expected epsilon or sample"),
+        };
+    }
     if let Some(s) = a.steps {
         cfg.steps = s;
         if a.config.is_none() {

@@ -376,17 +376,8 @@ fn sharded_ddim_sampling_is_sample_ddim() {
                 .with_layers(1)
                 .with_ff(64),
         ),
-        EpsNetConfig::FilmMlp(
-            EpsFilmMlpConfig::new(3, 4, 5, 2)
-                .with_hidden(32)
-                .with_blocks(2)
-                .with_emb_dim(16),
-        ),
-        EpsNetConfig::Unet(
-            EpsUnetConfig::new(3, 4, 5, 2, vec![8, 16])
-                .with_groups(4)
-                .with_emb_dim(16),
-        ),
+        film_mlp(),
+        unet(),
     ] {
         let model = cfg.init_seeded(&device, 5);
         let (h, a, o) = dims(&cfg);
@@ -397,6 +388,25 @@ fn sharded_ddim_sampling_is_sample_ddim() {
             assert_eq!(values(got), want, "{shards} shards");
         }
     }
+}
+
+/// A small FiLM MLP (A 3, H 4, O 5, To 2).
+fn film_mlp() -> EpsNetConfig {
+    EpsNetConfig::FilmMlp(
+        EpsFilmMlpConfig::new(3, 4, 5, 2)
+            .with_hidden(32)
+            .with_blocks(2)
+            .with_emb_dim(16),
+    )
+}
+
+/// A small two-level U-Net (A 3, H 4, O 5, To 2).
+fn unet() -> EpsNetConfig {
+    EpsNetConfig::Unet(
+        EpsUnetConfig::new(3, 4, 5, 2, vec![8, 16])
+            .with_groups(4)
+            .with_emb_dim(16),
+    )
 }
 
 /// (H, A, O) of a network's settings.
@@ -418,11 +428,7 @@ fn sharded_ddpm_sampling_is_sample_ddpm() {
     let s = Schedule::squared_cosine(20);
     for cfg in [
         EpsNetConfig::Mlp(EpsMlpConfig::new(3, 4, 5, 2).with_hidden(32)),
-        EpsNetConfig::Unet(
-            EpsUnetConfig::new(3, 4, 5, 2, vec![8, 16])
-                .with_groups(4)
-                .with_emb_dim(16),
-        ),
+        unet(),
     ] {
         let model = cfg.init_seeded(&device, 5);
         let (h, a, o) = dims(&cfg);

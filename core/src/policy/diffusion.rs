@@ -227,6 +227,18 @@ fn start_noise(cond: &Tensor<3>, shape: (usize, usize), seed: u64) -> (ChaCha8Rn
     (rng, x)
 }
 
+/// How a sampler splits `b` rows over `shards` threads: the number of row shards, and the
+/// network split for the threads each shard has left ([`EpsModel::split`]), if it can.
+type SplitPlan<'m> = (usize, Option<Box<dyn EpsModel + Sync + 'm>>);
+
+fn split_plan<M: EpsModel + Sync>(model: &M, b: usize, shards: usize) -> SplitPlan<'_> {
+    let rows = shards.min(b).max(1);
+    let split = (shards / rows > 1)
+        .then(|| model.split(shards / rows))
+        .flatten();
+    (rows, split)
+}
+
 /// [`sample_ddim`] with its work split over `shards` threads: the batch into at most
 /// `shards` shards of rows, each on its own thread, and when there are fewer rows than
 /// threads (a policy acting in one environment) each shard's network calls split further
@@ -246,11 +258,8 @@ pub fn sample_ddim_sharded(
     seed: u64,
     shards: usize,
 ) -> Tensor<3> {
-    let [b, _, _] = cond.dims();
-    let rows = shards.min(b).max(1);
-    let split = (shards / rows > 1)
-        .then(|| model.split(shards / rows))
-        .flatten();
+    let b = cond.dims()[0];
+    let (rows, split) = split_plan(model, b, shards);
     if rows == 1 {
         return match &split {
             Some(m) => super::shard::in_pool(|| sample_ddim(&**m, s, cond, shape, steps, seed)),
@@ -303,21 +312,9 @@ pub fn sample_ddpm_sharded(
     seed: u64,
     shards: usize,
 ) -> Tensor<3> {
-    let [b, _, _] = cond.dims();
-    let rows = shards.min(b).max(1);
-    let split = (shards / rows > 1)
-        .then(|| model.split(shards / rows))
-        .flatten();
-    let (mut rng, x) = start_noise(&cond, shape, seed);
-    let device = cond.device();
-    // Step noise in the chain's order (t = T−1 … 0), where the chain adds noise.
-    let noise: Vec<Option<Tensor<3>>> = (0..s.len())
-        .rev()
-        .map(|t| {
-            (s.ddpm_coefficients(t).2 > 0.0)
-                .then(|| normal(&mut rng, [b, shape.0, shape.1], &device))
-        })
-        .collect();
+    let b = cond.dims()[0];
+    let (rows, split) = split_plan(model, b, shards);
+    let (x, noise) = ddpm_noise(s, &cond, shape, seed);
     let jobs: Vec<_> = super::shard::shard_ranges(b, rows)
         .into_iter()
         .map(|r| {
@@ -340,6 +337,26 @@ pub fn sample_ddpm_sharded(
         };
     }
     Tensor::cat(super::shard::on_threads(jobs, run), 0)
+}
+
+/// The starting noise `[B, H, A]` and every step's noise of a DDPM chain (t = T−1 … 0,
+/// `None` where the step adds none), drawn from `seed` in the chain's order.
+fn ddpm_noise(
+    s: &Schedule,
+    cond: &Tensor<3>,
+    shape: (usize, usize),
+    seed: u64,
+) -> (Tensor<3>, Vec<Option<Tensor<3>>>) {
+    let (mut rng, x) = start_noise(cond, shape, seed);
+    let (b, device) = (x.dims()[0], x.device());
+    let noise = (0..s.len())
+        .rev()
+        .map(|t| {
+            (s.ddpm_coefficients(t).2 > 0.0)
+                .then(|| normal(&mut rng, [b, shape.0, shape.1], &device))
+        })
+        .collect();
+    (x, noise)
 }
 
 /// The DDPM updates from `x` with the given step noise (one entry per step, t = T−1 … 0).
@@ -372,17 +389,8 @@ pub fn sample_ddpm(
     shape: (usize, usize),
     seed: u64,
 ) -> Tensor<3> {
-    let (mut rng, mut x) = start_noise(&cond, shape, seed);
-    let (b, device) = (x.dims()[0], x.device());
-    for t in (0..s.len()).rev() {
-        let x0 = clipped_x0(model, s, x.clone(), t, cond.clone());
-        let (c0, ct, sigma) = s.ddpm_coefficients(t);
-        x = x0 * c0 as f32 + x * ct as f32;
-        if sigma > 0.0 {
-            x = x + normal(&mut rng, [b, shape.0, shape.1], &device) * sigma as f32;
-        }
-    }
-    x
+    let (x, noise) = ddpm_noise(s, &cond, shape, seed);
+    ddpm_chain(model, s, x, cond, noise)
 }
 
 /// Samples action chunks with deterministic DDIM (η = 0) over `steps` steps. x̂_0 is clipped
