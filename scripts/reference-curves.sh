@@ -9,7 +9,8 @@
 #   scripts/reference-curves.sh can "mlp film-mlp unet" "dart executed" "0 1"
 #
 # Environment: STEPS (20000), EVERY (5000), EPISODES (50 a point), TRANSITIONS (20000),
-# OUT (runs/curves), UAPA (target/debug/uapa), EXTRA (more `uapa bc` flags).
+# OUT (runs/curves), UAPA (target/debug/uapa), EXTRA (more `uapa bc` flags) and TAG (added
+# to the run folders' names, e.g. TAG=x0 EXTRA="--prediction sample").
 set -euo pipefail
 task="$1"
 nets="${2:-mlp film-mlp unet}"
@@ -33,7 +34,7 @@ for d in $data; do
   fi
   for net in $nets; do
     for seed in $seeds; do
-      run="$out/$net-$d-s$seed"
+      run="$out/$net${TAG:+-$TAG}-$d-s$seed"
       if [ -f "$run/status.json" ] && grep -q '"finished":true' "$run/status.json"; then
         continue
       fi

@@ -307,6 +307,12 @@ impl Aligner {
         let device = crate::policy::backend::train_device();
         let plain = crate::policy::backend::device();
         let mut rng = self.rng(0xA11);
+        if self.base.bc_config().dropout > 0.0 {
+            // θ keeps the reference's transformer dropout; its masks come from burn's global
+            // RNG, seeded per step as BC seeds it (reproducible with one shard).
+            use rand::Rng;
+            device.seed(self.rng(0xD209).next_u64());
+        }
         let b = cfg.batch.min(pairs.len()).max(1);
         let picked: Vec<(usize, usize, f32)> = (0..b)
             .map(|_| pairs[rng.random_range(0..pairs.len())])

@@ -12,9 +12,10 @@
 //!
 //! Dropout is 0 by default (`bc.dropout`; Chi et al. use 0.3 on attention for low-dim
 //! tasks and 0.1 on embeddings): burn draws dropout masks from its global RNG, so with
-//! dropout > 0 a run is reproducible only with `bc.shards = 1`, where the trainer seeds
-//! that RNG from the step's seed before each step (several shards draw from it in thread
-//! order).
+//! dropout > 0 a run is reproducible only with `bc.shards = 1` (and `align.shards = 1` for
+//! an alignment of such a reference, whose θ keeps the dropout), where the BC trainer and the
+//! aligner seed that RNG from the step's seed before each step (several shards draw from it
+//! in thread order).
 
 use super::activation::mish;
 use burn::config::Config;

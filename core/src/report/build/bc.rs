@@ -155,7 +155,7 @@ pub fn curves(dirs: &[PathBuf]) -> Result<Report, ReportError> {
         .collect();
     let tables = vec![Table {
         name: "curve".into(),
-        caption: format!("Learning-curve points: training CPU and wall seconds (evaluations excluded), {y_label} with its 95 % half-width over the point's episodes, sub-task shares p1–p4 (%) where the task has several, and the diffusion loss on the run's fixed windows"),
+        caption: format!("Learning-curve points: training CPU and wall seconds (evaluations excluded), {y_label} with its 95 % half-width over the point's episodes (normal approximation), sub-task shares p1–p4 (%) where the task has several, and the diffusion loss on the run's fixed windows"),
         header: [
             "run",
             "step",
