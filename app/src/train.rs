@@ -46,6 +46,15 @@ pub fn bc(a: BcArgs) -> Result<()> {
         }
     };
     uapa_core::policy::backend::Backend::from_env()?.device()?;
+    if a.eval_episodes > 0 || a.eval_every > 0 {
+        // Before training: data of another task's widths would train, then fail to evaluate.
+        uapa_core::envs::check_task_widths(
+            env,
+            &format!("{}", a.dataset.display()),
+            store.obs_dim(),
+            store.act_dim(),
+        )?;
+    }
     let rec = crate::record::open(&a.record, "uapa bc")?;
     let run = RunDir::create(&a.out)?;
     // As before the readers stopped hashing: empty when the dataset is not one file.

@@ -22,8 +22,9 @@ fn every_preset_parses_and_passes_its_checks() {
         let text = std::fs::read_to_string(&p).unwrap();
         if name.starts_with("bc-") {
             // As `uapa bc --config` reads it: missing fields take their defaults.
-            uapa_core::run::config::from_toml::<BcConfig>(&text)
+            let c = uapa_core::run::config::from_toml::<BcConfig>(&text)
                 .unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert!(c.problems().is_empty(), "{name}: {:?}", c.problems());
             continue;
         }
         TrainConfig::from_file(&p).unwrap_or_else(|e| panic!("{name}: {e}"));

@@ -526,6 +526,43 @@ fn bc_writes_a_run_directory_and_eval_reads_it() {
         "{}",
         text(&o.stderr)
     );
+    // A Hopper policy in HalfCheetah (issue 41): refused naming both widths, not a panic.
+    let o = run(&[
+        "eval",
+        r.to_str().unwrap(),
+        "--env",
+        "halfcheetah",
+        "--episodes",
+        "1",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stderr).contains("the policy has 11 observation dimensions but halfcheetah has 17"),
+        "{}",
+        text(&o.stderr)
+    );
+    // Hopper data for a HalfCheetah BC with evaluation: refused before training.
+    let o = run(&[
+        "bc",
+        "--dataset",
+        ds.to_str().unwrap(),
+        "--env",
+        "halfcheetah",
+        "--steps",
+        "5",
+        "--out",
+        dir.path().join("wrong").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stderr).contains("11 observation dimensions but halfcheetah has 17"),
+        "{}",
+        text(&o.stderr)
+    );
+    assert!(
+        !dir.path().join("wrong").exists(),
+        "nothing written before the check"
+    );
 }
 
 #[test]

@@ -75,6 +75,61 @@ pub enum EnvError {
     /// A task that this simulator does not provide.
     #[error("{0}")]
     Unsupported(String),
+    /// A policy (or data) whose observation or action width is not the environment's.
+    #[error("{what} has {found} {kind} dimensions but {env} has {expected}: it was trained on another task's data; pass the --env it was trained for")]
+    Shape {
+        /// What does not fit (e.g. `the policy`).
+        what: String,
+        /// `observation` or `action`.
+        kind: &'static str,
+        /// Task.
+        env: String,
+        /// The task's width.
+        expected: usize,
+        /// The other side's width.
+        found: usize,
+    },
+}
+
+/// Whether `what` (a policy, a dataset) of widths `obs` × `act` fits the environment `e` of
+/// task `kind`; the error names both sides.
+pub fn check_widths(
+    e: &dyn Env,
+    kind: EnvKind,
+    what: &str,
+    obs: usize,
+    act: usize,
+) -> Result<(), EnvError> {
+    for (k, expected, found) in [
+        ("observation", e.obs_dim(), obs),
+        ("action", e.act_dim(), act),
+    ] {
+        if expected != found {
+            return Err(EnvError::Shape {
+                what: what.into(),
+                kind: k,
+                env: kind.d4rl_name().into(),
+                expected,
+                found,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// [`check_widths`] against a fresh environment of task `kind` (manipulation: one worker
+/// started and stopped), for checking data before work that will evaluate in it.
+pub fn check_task_widths(
+    kind: EnvKind,
+    what: &str,
+    obs: usize,
+    act: usize,
+) -> Result<(), EnvError> {
+    let envs = make_many(kind, 1)?;
+    match envs.first() {
+        Some(e) => check_widths(&**e, kind, what, obs, act),
+        None => Ok(()),
+    }
 }
 
 /// What one environment step returns.

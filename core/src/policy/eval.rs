@@ -239,6 +239,11 @@ fn run_chunk(
         seed ^ (first as u64).wrapping_mul(0x0100_0000_01B3)
     };
     let mut envs = crate::envs::make_many(env, episodes)?;
+    // A policy of another task's widths never reaches a simulator (it would index past
+    // the observation, or send a wrong-sized action).
+    if let Some(e) = envs.first() {
+        crate::envs::check_widths(&**e, env, "the policy", obs_dim, act_dim)?;
+    }
     let mut recs: Vec<EpisodeRows> = (0..episodes).map(|_| EpisodeRows::default()).collect();
     let mut hist: Vec<Vec<Vec<f64>>> = Vec::new();
     for (i, e) in envs.iter_mut().enumerate() {
