@@ -169,6 +169,21 @@ pub struct Difference {
     pub ci: Option<(f64, f64, f64)>,
 }
 
+impl Difference {
+    /// The mean and interval as a table shows them. Below two seeds there is no interval,
+    /// and the mean says so rather than standing bare: one seed resolves nothing.
+    pub fn cells(&self) -> (String, String) {
+        match (self.ci, self.values.first()) {
+            (Some((m, lo, hi)), _) => (format!("{m:+.1}"), format!("[{lo:+.1}, {hi:+.1}]")),
+            (None, Some(m)) => (
+                format!("{m:+.1} (1 seed: no interval)"),
+                "unresolved".into(),
+            ),
+            (None, None) => ("–".into(), "–".into()),
+        }
+    }
+}
+
 /// The differences a study discusses, paired by seed (success percentage points for
 /// manipulation, episode return otherwise): every arm against its own BC reference, then
 /// Diff-UAPA against the Diff-CPL arm the grid pairs it with ([`super::cells::Cell::cpl_partner`]: the
@@ -254,20 +269,14 @@ pub fn difference_units(rows: &[CellResult]) -> &'static str {
 /// [`differences`] as Markdown tables.
 pub fn differences_markdown(rows: &[CellResult]) -> String {
     let (vs_reference, vs_cpl) = differences(rows);
-    let line = |d: &Difference| match d.ci {
-        Some((m, lo, hi)) => format!(
-            "| {} | {} | {m:+.1} | [{lo:+.1}, {hi:+.1}] | {} |\n",
+    let line = |d: &Difference| {
+        let (mean, ci) = d.cells();
+        format!(
+            "| {} | {} | {mean} | {ci} | {} |\n",
             d.label,
             d.noise,
             d.values.len()
-        ),
-        None => format!(
-            "| {} | {} | {} | – | {} |\n",
-            d.label,
-            d.noise,
-            d.values.first().map_or("–".into(), |m| format!("{m:+.1}")),
-            d.values.len()
-        ),
+        )
     };
     let head = "| difference | noise | mean | 95 % interval | seeds |\n|---|---|---|---|---|\n";
     let mut s = format!(
@@ -387,6 +396,15 @@ mod tests {
             (hi - m - 4.302_652_7 / 3f64.sqrt()).abs() < 1e-6 && (m - lo - (hi - m)).abs() < 1e-12
         );
         assert!(mean_ci95(&[1.0]).is_none());
+        // One seed: the difference is marked unresolved, never shown bare (issue 43).
+        let one = differences_markdown(&[
+            row(Method::DiffUapa, 42, &[0.6], 0.4),
+            row(Method::DiffCpl, 42, &[0.5], 0.4),
+        ]);
+        assert!(
+            one.contains("| diff-uapa − diff-cpl | reversal:0.2:0.5 | +10.0 (1 seed: no interval) | unresolved | 1 |"),
+            "{one}"
+        );
         // UAPA 60/80/70 % vs CPL 50/50/40 % on seeds 42–44: +10, +30, +30 points.
         let rows = vec![
             row(Method::DiffUapa, 42, &[0.6], 0.4),

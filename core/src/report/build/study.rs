@@ -36,13 +36,7 @@ pub fn difference_tables(done: &[(GridCell, TrainResult, PathBuf)]) -> Vec<Table
         rows: ds
             .iter()
             .map(|d| {
-                let (mean, ci) = match d.ci {
-                    Some((m, lo, hi)) => (format!("{m:+.1}"), format!("[{lo:+.1}, {hi:+.1}]")),
-                    None => (
-                        d.values.first().map_or("–".into(), |m| format!("{m:+.1}")),
-                        "–".into(),
-                    ),
-                };
+                let (mean, ci) = d.cells();
                 vec![
                     Cell::Text(d.label.clone()),
                     Cell::Text(d.noise.clone()),
