@@ -48,7 +48,8 @@ pub struct CurvePoint {
     pub std_return: f64,
     /// The paper's score (D4RL normalised, or success in %).
     pub normalised: f64,
-    /// Diffusion loss of the policy on the fixed windows.
+    /// Diffusion loss of the policy on the fixed windows: the ε-loss, or with
+    /// `prediction = "sample"` the x₀-loss (the two are on different scales).
     pub loss: f64,
     /// `held-out` or `train`: which windows `loss` is on.
     pub loss_on: String,
