@@ -87,7 +87,9 @@ fn check_against_torch(cfg: EpsNetConfig, case: &serde_json::Value, dims: &serde
         u("obs_dim"),
         u("obs_steps"),
     );
-    let net = load_torch(cfg.init(&d), case);
+    // Seeded (under the initialisation lock): an unseeded init would advance burn's RNG
+    // while a test on another thread initialises its own seeded model.
+    let net = load_torch(cfg.init_seeded(&d, 0), case);
     let noisy = Tensor::from_data(TensorData::new(floats(&case["noisy"]), [b, h, a]), &d);
     let cond = Tensor::from_data(TensorData::new(floats(&case["cond"]), [b, to, o]), &d);
     let t: Vec<usize> = case["t"]

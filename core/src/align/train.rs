@@ -303,16 +303,28 @@ impl Aligner {
         &mut self,
         pairs: &[(usize, usize, f32)],
     ) -> Result<(GradientsParams, Terms), NonFinite> {
+        if self.base.bc_config().dropout > 0.0 {
+            // θ keeps the reference's transformer dropout; its masks come from burn's global
+            // RNG, seeded per step and held for the step as BC does (reproducible with one
+            // shard).
+            use rand::Rng;
+            let seed = self.rng(0xD209).next_u64();
+            let device = crate::policy::backend::train_device();
+            return crate::policy::layers::with_seeded_rng(&device, seed, || {
+                self.step_gradient_unlocked(pairs)
+            });
+        }
+        self.step_gradient_unlocked(pairs)
+    }
+
+    fn step_gradient_unlocked(
+        &mut self,
+        pairs: &[(usize, usize, f32)],
+    ) -> Result<(GradientsParams, Terms), NonFinite> {
         let cfg = self.config.clone();
         let device = crate::policy::backend::train_device();
         let plain = crate::policy::backend::device();
         let mut rng = self.rng(0xA11);
-        if self.base.bc_config().dropout > 0.0 {
-            // θ keeps the reference's transformer dropout; its masks come from burn's global
-            // RNG, seeded per step as BC seeds it (reproducible with one shard).
-            use rand::Rng;
-            device.seed(self.rng(0xD209).next_u64());
-        }
         let b = cfg.batch.min(pairs.len()).max(1);
         let picked: Vec<(usize, usize, f32)> = (0..b)
             .map(|_| pairs[rng.random_range(0..pairs.len())])

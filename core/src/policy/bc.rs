@@ -149,11 +149,6 @@ impl Trainer {
         let device = self.model_device();
         let step_seed = cfg.seed ^ 0xBC ^ (self.step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
         let mut rng = ChaCha8Rng::seed_from_u64(step_seed);
-        if cfg.dropout > 0.0 {
-            // Dropout masks come from burn's global RNG: seeded per step, a run with one
-            // shard is reproducible and resumable (several shards draw in thread order).
-            device.seed(step_seed ^ 0xD209);
-        }
         let (cond, x0) = sample_batch(
             &self.data,
             cfg,
@@ -162,15 +157,25 @@ impl Trainer {
             &mut rng,
             &device,
         );
-        ddpm_grads(
-            &self.model,
-            &self.schedule,
-            x0,
-            cond,
-            &mut rng,
-            cfg.shards,
-            cfg.prediction,
-        )
+        let run = || {
+            ddpm_grads(
+                &self.model,
+                &self.schedule,
+                x0,
+                cond,
+                &mut rng,
+                cfg.shards,
+                cfg.prediction,
+            )
+        };
+        if cfg.dropout > 0.0 {
+            // Dropout masks come from burn's global RNG: seeded per step and held for the
+            // step, a run with one shard is reproducible and resumable (several shards
+            // draw in thread order).
+            super::layers::with_seeded_rng(&device, step_seed ^ 0xD209, run)
+        } else {
+            run()
+        }
     }
 
     fn model_device(&self) -> Device {

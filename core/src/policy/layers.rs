@@ -47,11 +47,21 @@ impl burn::module::ModuleVisitor for Touch {
 /// Runs `init` with the backend RNG of `device` seeded by `seed`, under a process-wide
 /// lock, and materialises every parameter before releasing it.
 pub fn init_seeded<M: Module>(device: &Device, seed: u64, init: impl FnOnce() -> M) -> M {
+    with_seeded_rng(device, seed, || {
+        let m = init();
+        m.visit(&mut Touch);
+        m
+    })
+}
+
+/// Runs `f` with the backend RNG of `device` seeded by `seed`, holding the process-wide lock
+/// that [`init_seeded`] holds: whatever `f` draws from burn's RNG (dropout masks) is then a
+/// function of `seed` alone, and no initialisation elsewhere in the process is reseeded
+/// under its feet, nor reseeds `f`'s.
+pub fn with_seeded_rng<R>(device: &Device, seed: u64, f: impl FnOnce() -> R) -> R {
     let _guard = INIT_LOCK.lock().unwrap_or_else(|e| e.into_inner());
     device.seed(seed);
-    let m = init();
-    m.visit(&mut Touch);
-    m
+    f()
 }
 
 /// The diffusion-step encoder of Chi et al.'s U-Net (and of the FiLM MLP): the sinusoidal

@@ -269,8 +269,10 @@ impl RunDir {
         .with_hidden(c.hidden)
         .with_layers(c.layers);
         let bpk = self.path.join("checkpoints/gmm.bpk");
-        let model = net
-            .init(&crate::policy::backend::device())
+        let device = crate::policy::backend::device();
+        // Drawn under the initialisation lock (the values are replaced by the file's), so a
+        // load never advances burn's RNG while another thread initialises a seeded model.
+        let model = crate::policy::layers::init_seeded(&device, 0, || net.init(&device))
             .try_load_file(&bpk)
             .map_err(|e| corrupt(&bpk, e))?;
         Ok(Some(crate::policy::gmm::GmmPolicy {
@@ -297,8 +299,9 @@ impl RunDir {
         let device = crate::policy::backend::device();
         let net = c.net_config(meta.obs_dim, meta.act_dim);
         let bpk = self.path.join("checkpoints/final.bpk");
+        // Under the initialisation lock, as in `load_gmm`.
         let model = net
-            .init(&device)
+            .init_seeded(&device, 0)
             .try_load_file(&bpk)
             .map_err(|e| ReadError::Value {
                 path: bpk.clone(),
