@@ -108,12 +108,7 @@ impl EpsFilmMlp {
     /// Shapes: `noisy` `[B, H, A]`, `t` B diffusion steps, `cond` `[B, To, O]` → `[B, H, A]`.
     pub fn forward(&self, noisy: Tensor<3>, t: &[usize], cond: Tensor<3>) -> Tensor<3> {
         let [b, h, a] = noisy.dims();
-        let [_, to, o] = cond.dims();
-        let device = noisy.device();
-        let c = Tensor::cat(
-            vec![self.step.forward(t, &device), cond.reshape([b, to * o])],
-            1,
-        );
+        let c = self.step.global_cond(t, cond);
         let mut x = self.input.forward(noisy.reshape([b, h * a]));
         for block in &self.blocks {
             x = block.forward(x, c.clone());

@@ -89,6 +89,16 @@ impl StepEncoder {
         self.down
             .forward(super::activation::mish(self.up.forward(e)))
     }
+
+    /// Chi et al.'s global condition: this encoder's output for `t` followed by the
+    /// flattened observation window.
+    ///
+    /// Shapes: `t` B steps, `obs` `[B, To, O]` → `[B, dim + To·O]`.
+    pub fn global_cond(&self, t: &[usize], obs: Tensor<3>) -> Tensor<2> {
+        let [b, to, o] = obs.dims();
+        let device = obs.device();
+        Tensor::cat(vec![self.forward(t, &device), obs.reshape([b, to * o])], 1)
+    }
 }
 
 /// Feature-wise linear modulation (Perez et al. 2018) as Chi et al.'s residual blocks do it

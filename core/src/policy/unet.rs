@@ -246,13 +246,7 @@ impl EpsUnet {
     /// Shapes: `noisy` `[B, H, A]`, `t` B diffusion steps, `cond` `[B, To, O]` → `[B, H, A]`.
     /// Inside, the chunk runs as `[B, A, H]` (channels first), `[B, dᵢ, H/2ⁱ]` at level i.
     pub fn forward(&self, noisy: Tensor<3>, t: &[usize], cond: Tensor<3>) -> Tensor<3> {
-        let [b, _, _] = noisy.dims();
-        let [_, to, o] = cond.dims();
-        let device = noisy.device();
-        let c = Tensor::cat(
-            vec![self.step.forward(t, &device), cond.reshape([b, to * o])],
-            1,
-        );
+        let c = self.step.global_cond(t, cond);
         let mut x = noisy.swap_dims(1, 2);
         let mut skips = Vec::with_capacity(self.down.len());
         for level in &self.down {
