@@ -17,7 +17,8 @@ use uapa_core::labels::session::LabelSession;
 use super::action::{Action, PromptKind, Screen};
 use super::data::{Columns, Workspace};
 use super::keys::{Cmd, KeyMap};
-use super::screens::{Component, Groups, Label, Pairs, Trajectories};
+use super::label::Label;
+use super::screens::{Component, Groups, Pairs, Trajectories};
 use super::training::Training;
 
 /// Work that runs off the UI thread.

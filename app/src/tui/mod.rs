@@ -11,6 +11,8 @@ pub mod app;
 pub mod data;
 pub mod draw;
 pub mod keys;
+pub mod label;
+pub mod run_view;
 pub mod screens;
 pub mod training;
 pub mod ui;
